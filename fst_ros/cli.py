@@ -1,0 +1,105 @@
+"""``fst-sim``: offline runs of the model (DESIGN.md section 2)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .model.config import PRESETS, ConfigError, load_config
+from .model.solver import StabilityError
+
+
+class _Progress:
+    """A terminal progress bar (tqdm) when stderr is a terminal, silent otherwise."""
+
+    def __init__(self, enabled: bool):
+        self._bar = None
+        self._enabled = enabled
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self._enabled:
+            return
+        if self._bar is None:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, unit="out", desc="simulating", file=sys.stderr, leave=False)
+        self._bar.update(done - self._bar.n)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .model import simulate
+
+    config = load_config(args.config, args.preset, args.set)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = _Progress(sys.stderr.isatty() and not args.quiet)
+    try:
+        result = simulate.run(config, progress=progress)
+    finally:
+        progress.close()
+    channels = simulate.channels(result)
+    summary = simulate.summary(result, channels)
+    if args.snapshots:
+        channels.update(simulate.snapshots(result, args.snapshots))
+    np.savez_compressed(out / "timeseries.npz", **channels)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    shown = {k: v for k, v in summary.items() if k != "config"}
+    print(json.dumps(shown, indent=2))
+    if result.status != "running":
+        print(f"fst-sim: run failed: {result.message}", file=sys.stderr)
+        return 1
+    if summary["contact_chatter"]:
+        print("fst-sim: warning: contact chatter detected (dt above the RK4 stability limit?)", file=sys.stderr)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="fst-sim", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run one simulation and write summary.json and timeseries.npz")
+    run.add_argument("--config", help="YAML config file (SI units)")
+    run.add_argument("--preset", choices=PRESETS, help="start from a shipped preset")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a dotted config key, e.g. track.clip.stiffness=25e6 (repeatable)")
+    run.add_argument("--out", required=True, help="output directory")
+    run.add_argument("--snapshots", type=float, nargs="*", metavar="T",
+                     help="also store rail/slab deflection and clip force profiles at these times (s)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_run)
+    show = sub.add_parser("config", help="print the resolved config as YAML")
+    show.add_argument("--config")
+    show.add_argument("--preset", choices=PRESETS)
+    show.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    show.set_defaults(func=_show)
+    return parser
+
+
+def _show(args: argparse.Namespace) -> int:
+    import yaml
+
+    print(yaml.safe_dump(load_config(args.config, args.preset, args.set).to_dict(), sort_keys=False), end="")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, StabilityError, ValueError) as err:
+        print(f"fst-sim: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("fst-sim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

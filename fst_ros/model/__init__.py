@@ -1,0 +1,1 @@
+"""The ROS-free numerics of fst_ros (Kuo, Huang & Chen, eq. 1-14)."""

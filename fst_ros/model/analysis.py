@@ -1,0 +1,144 @@
+"""Linear analyses of the model: static states (eq. 13-14) and the RK4 stability limit."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from . import modes
+from .kernel import EIGHTH_CAR, SPRUNG_MASS
+from .system import TrackModel
+
+
+def static_state(model: TrackModel, rear_position: float) -> np.ndarray:
+    """State y = [u, 0] of static equilibrium under gravity with the vehicle at ``rear_position``.
+
+    Every wheel is in contact (its static load presses it onto the rail); linear solve K u = f.
+    """
+    _, _, stiffness, force = model.linear_system(rear_position)
+    y = np.zeros(2 * model.n_dof)
+    y[: model.n_dof] = np.linalg.solve(stiffness, force)
+    return y
+
+
+def zero_state(model: TrackModel, rear_position: float) -> np.ndarray:
+    """Undeformed track at rest, the vehicle at rest in static equilibrium on a rigid rail."""
+    _, _, stiffness, force = model.linear_system(rear_position)
+    y = np.zeros(2 * model.n_dof)
+    veh = model.vehicle_slice
+    if veh.stop > veh.start:
+        y[veh] = np.linalg.solve(stiffness[veh, veh], force[veh])
+    return y
+
+
+def initial_state(model: TrackModel) -> np.ndarray:
+    """The configured initial state (``solver.initial``) at the configured start position."""
+    start = model.config.vehicle.start_position
+    if model.config.solver.initial == "static":
+        return static_state(model, start)
+    return zero_state(model, start)
+
+
+def static_rail_deflection(model: TrackModel, rear_positions: np.ndarray, x: float) -> np.ndarray:
+    """Static rail deflection (m) at ``x`` for each vehicle position (the (Z_r)_sta of eq. 13).
+
+    In static equilibrium each axle carries exactly its static load, so the track
+    alone is solved under those point loads: K_track u = sum_j P_0 phi(x_pj).
+    """
+    _, k_track = model.track_matrices
+    factor = scipy.linalg.cho_factor(k_track)
+    rear_positions = np.atleast_1d(np.asarray(rear_positions, dtype=float))
+    x_axles = model.wheel_positions(rear_positions)
+    on_rail = (x_axles > 0) & (x_axles < model.length)
+    phi = modes.rail_mode_shapes(x_axles, model.length, model.n_rail_modes) * on_rail[..., None]
+    loads = np.zeros((model.n_track_dof, len(rear_positions)))
+    loads[: model.n_rail_modes] = model.static_wheel_load * phi.sum(axis=1).T
+    u = scipy.linalg.cho_solve(factor, loads)
+    return modes.rail_mode_shapes(np.array(x), model.length, model.n_rail_modes) @ u[: model.n_rail_modes]
+
+
+def state_matrix(model: TrackModel, rear_position: float) -> np.ndarray:
+    """First-order matrix A of dy/dt = A y + b, linearised with every wheel in contact."""
+    mass, damping, stiffness, _ = model.linear_system(rear_position)
+    n = model.n_dof
+    a = np.zeros((2 * n, 2 * n))
+    a[:n, n:] = np.eye(n)
+    a[n:, :n] = -stiffness / mass[:, None]
+    a[n:, n:] = -damping / mass[:, None]
+    return a
+
+
+def rk4_ray_limit(eigenvalues: np.ndarray) -> np.ndarray:
+    """Largest h with |R(h lambda)| <= 1 along each eigenvalue's ray (R the RK4 polynomial).
+
+    |R(h lambda)|^2 - 1 is a polynomial in h with zero constant term; its
+    smallest positive root is the limit.  Eigenvalues with a positive real part
+    (a physically growing mode) or zero give +inf.
+    """
+    lam = np.asarray(eigenvalues, dtype=complex)
+    taylor = np.array([1.0, 1.0, 1 / 2, 1 / 6, 1 / 24])
+    limits = np.full(lam.shape, np.inf)
+    for i, value in enumerate(lam):
+        magnitude = abs(value)
+        if magnitude == 0.0 or value.real > 1e-9 * magnitude:
+            continue
+        # Work in r = h |lambda| along the unit direction d: the limit is r* / |lambda|.
+        direction = complex(min(value.real, 0.0), value.imag) / magnitude
+        a = taylor * direction ** np.arange(5)
+        coeffs = np.zeros(9)
+        for j in range(5):
+            for k in range(5):
+                coeffs[j + k] += (a[j] * np.conj(a[k])).real
+        roots = np.roots(coeffs[:0:-1])  # (|R|^2 - 1) / r, highest power first
+        # Near the imaginary axis the low-order coefficients vanish and np.roots returns
+        # spurious roots near 0; the RK4 boundary is at r >= 2.5 in the left half-plane.
+        real = np.sort(roots[(np.abs(roots.imag) < 1e-6) & (roots.real > 1.0)].real)
+        for r in real:
+            if abs(np.polyval(taylor[::-1], (r * 1.0001) * direction)) > 1.0:
+                limits[i] = r / magnitude
+                break
+    return limits
+
+
+def stability_limit(model: TrackModel, n_positions: int = 1) -> float:
+    """RK4 step limit (s) of the linearised system, the minimum over vehicle positions on its path.
+
+    The largest eigenvalue (the wheel on the contact spring Kc against the rail's
+    local modal mass) sets it; it varies by about 1 % with the axle positions.
+    """
+    start = model.config.vehicle.start_position
+    span = max(model.passage_duration(), 0.0) * model.config.vehicle.speed
+    positions = start + span * (np.arange(n_positions) + 0.5) / n_positions
+    limit = np.inf
+    for s in positions:
+        eigenvalues = np.linalg.eigvals(state_matrix(model, float(s)))
+        limit = min(limit, float(rk4_ray_limit(eigenvalues).min()))
+    return limit
+
+
+def natural_frequencies(model: TrackModel, rear_position: float | None = None, with_vehicle: bool = False) -> np.ndarray:
+    """Undamped natural frequencies (Hz), ascending, of the track (or track + vehicle)."""
+    if with_vehicle:
+        mass, _, stiffness, _ = model.linear_system(
+            model.config.vehicle.start_position if rear_position is None else rear_position
+        )
+    else:
+        _, stiffness = model.track_matrices
+        mass = model.mass_diagonal[: model.n_track_dof]
+    scale = 1.0 / np.sqrt(mass)
+    omega2 = scipy.linalg.eigvalsh(0.5 * (stiffness + stiffness.T) * np.outer(scale, scale))
+    return np.sqrt(np.clip(omega2, 0.0, None)) / (2 * np.pi)
+
+
+__all__ = [
+    "EIGHTH_CAR",
+    "SPRUNG_MASS",
+    "initial_state",
+    "natural_frequencies",
+    "rk4_ray_limit",
+    "stability_limit",
+    "state_matrix",
+    "static_rail_deflection",
+    "static_state",
+    "zero_state",
+]

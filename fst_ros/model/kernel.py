@@ -1,0 +1,237 @@
+"""Compiled right-hand side of the coupled equations (eq. 9-12) and the RK4 loop.
+
+State ``y = [u, du/dt]`` with displacements
+``u = [q_1..q_nr (rail, eq. 2), A (slabs, eq. 5), vehicle]``; the slab modes are
+stored mode-major, ``A[m * n_slabs + slab]``, so slab loops vectorise; vehicle
+vehicle coordinates ``[Z_v1, Z_w1, Z_v2, Z_w2, ...]`` (eighth car, eq. 7-8) or
+``[Z_v1, Z_v2, ...]`` (sprung mass); a moving force has none.  Everything is
+positive downward.  ``s`` is the position (m) of the rear axle; axle ``j`` is at
+``s + wheel_offsets[j]``.  The force laws are those of :mod:`fst_ros.model.forces`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from .forces import bearing_force, contact_force, suspension_force
+
+EIGHTH_CAR, SPRUNG_MASS, MOVING_FORCE = 0, 1, 2
+
+
+class KernelData(NamedTuple):
+    """Everything the kernel needs, as flat arrays and floats (SI units)."""
+
+    rail_omega2: np.ndarray  # (nr,) rad^2/s^2, eq. 3
+    rail_inv_modal_mass: float  # 2 / (m_r l), eq. 3
+    length: float  # l, m
+    slab_omega2: np.ndarray  # (mns,) eq. 6
+    slab_inv_mass: float  # 1 / M_s, eq. 6
+    n_slabs: int
+    clip_phi: np.ndarray  # (nc, nr) phi_k(x_si)
+    clip_shape: np.ndarray  # (clips per slab, mns) X_m at each clip of a slab (same on every slab)
+    clip_stiffness: float  # Kp, N/m
+    clip_damping: float  # Cp, N s/m
+    bearing_shape: np.ndarray  # (bearings per slab, mns) X_m at each bearing of a slab
+    bearing_stiffness: float  # Kb, N/m
+    bearing_damping: float  # Cb, N s/m
+    vehicle_kind: int
+    wheel_offsets: np.ndarray  # (nw,) m
+    speed: float  # m/s
+    sprung_mass: float  # kg
+    wheel_mass: float  # kg
+    suspension_stiffness: float  # N/m
+    suspension_damping: float  # N s/m
+    contact_stiffness: float  # N/m
+    axle_force: float  # N, moving force
+    gravity: float  # m/s^2
+
+
+@njit(cache=True, fastmath=True)
+def wheel_mode_values(x, length, phi, dphi):
+    """Fill ``phi[k] = sin((k+1) pi x / l)`` and its x-derivative by the Chebyshev recurrence."""
+    nr = phi.shape[0]
+    theta = np.pi * x / length
+    c1 = np.cos(theta)
+    s_prev, s_cur = 0.0, np.sin(theta)
+    c_prev, c_cur = 1.0, c1
+    for k in range(nr):
+        phi[k] = s_cur
+        dphi[k] = c_cur * (k + 1) * np.pi / length
+        s_prev, s_cur = s_cur, 2.0 * c1 * s_cur - s_prev
+        c_prev, c_cur = c_cur, 2.0 * c1 * c_cur - c_prev
+
+
+@njit(cache=True, fastmath=True)
+def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
+    """Write dy/dt into ``out`` for state ``y`` with the rear axle at ``s`` (eq. 9-12).
+
+    ``scratch`` (TrackModel.n_scratch), ``wheel_phi`` and ``wheel_dphi`` (nw, nr)
+    are work arrays (the tail of ``scratch`` caches the positions at which
+    ``wheel_phi`` holds the mode values; start it at zeros, a position no wheel
+    on the rail has); ``in_contact[j]`` is set to 1.0 where wheel j presses on
+    the rail (or ground), else 0.0.
+    """
+    n = y.shape[0] // 2
+    nr = d.rail_omega2.shape[0]
+    nsm = d.slab_omega2.shape[0]
+    ns = d.n_slabs
+    n_clips = d.clip_phi.shape[0]
+    n_track = nr + ns * nsm
+    q = y[:nr]
+    dq = y[n : n + nr]
+    slab = y[nr:n_track]  # A[m * ns + slab]: slab modes are stored mode-major
+    dslab = y[n + nr : n + n_track]
+    out[:n] = y[n:]
+    force_on = scratch[:n_track]  # generalised forces on rail modes, then slab modes
+    combined = scratch[n_track : n_track + nr]
+    clip_load = scratch[n_track + nr : n_track + nr + n_clips]
+    slab_combined = scratch[n_track + nr + n_clips : n_track + nr + n_clips + ns * nsm]
+    z_slab = scratch[n_track + nr + n_clips + ns * nsm : n_track + nr + n_clips + ns * nsm + ns]
+    v_slab = scratch[n_track + nr + n_clips + ns * nsm + ns : n_track + nr + n_clips + ns * nsm + 2 * ns]
+    wheel_x = scratch[n_track + nr + n_clips + ns * nsm + 2 * ns :]  # where wheel_phi was evaluated
+    force_on[:] = 0.0
+
+    # Rail clips (eq. 4): F = Kp (Zr - Zs) + Cp (dZr - dZs), the law of forces.clip_force.
+    # It is linear, so each side's share is formed from one combined modal vector
+    # (Kp q + Cp dq for the rail, Kp A + Cp dA for the slabs); then -F phi goes onto
+    # the rail modes (eq. 3) and +F X onto the slab modes (eq. 6).  Every slab carries
+    # the same clips at the same local positions (clip i = slab * cps + c).
+    kp, cp = d.clip_stiffness, d.clip_damping
+    cps = d.clip_shape.shape[0] if ns > 0 else 0
+    for k in range(nr):
+        combined[k] = kp * q[k] + cp * dq[k]
+    for j in range(ns * nsm):
+        slab_combined[j] = kp * slab[j] + cp * dslab[j]
+    clip_load[:] = 0.0
+    for c in range(cps):
+        for m in range(nsm):
+            shape = d.clip_shape[c, m]
+            for sl in range(ns):
+                clip_load[sl * cps + c] -= shape * slab_combined[m * ns + sl]
+    for i in range(n_clips):  # one pass over phi: the row stays in L1 between its two uses
+        row = d.clip_phi[i]
+        rail_term = 0.0
+        for k in range(nr):
+            rail_term += row[k] * combined[k]
+        force = clip_load[i] + rail_term
+        clip_load[i] = force
+        for k in range(nr):
+            force_on[k] -= force * row[k]
+    for c in range(cps):
+        for m in range(nsm):
+            shape = d.clip_shape[c, m]
+            for sl in range(ns):
+                force_on[nr + m * ns + sl] += shape * clip_load[sl * cps + c]
+
+    # Slab bearings: F_sf from slab to subgrade (eq. 4), -F X on the slab (eq. 6).
+    for b in range(d.bearing_shape.shape[0] if ns > 0 else 0):
+        z_slab[:] = 0.0
+        v_slab[:] = 0.0
+        for m in range(nsm):
+            shape = d.bearing_shape[b, m]
+            for sl in range(ns):
+                z_slab[sl] += shape * slab[m * ns + sl]
+                v_slab[sl] += shape * dslab[m * ns + sl]
+        for sl in range(ns):
+            z_slab[sl] = bearing_force(d.bearing_stiffness, d.bearing_damping, z_slab[sl], v_slab[sl])
+        for m in range(nsm):
+            shape = d.bearing_shape[b, m]
+            for sl in range(ns):
+                force_on[nr + m * ns + sl] -= shape * z_slab[sl]
+
+    # Wheels: +P phi(x_pj) on the rail (eq. 3); vehicle eq. 7-8.  Off the rail, a wheel rests on rigid ground.
+    g = d.gravity
+    for j in range(d.wheel_offsets.shape[0]):
+        x = s + d.wheel_offsets[j]
+        on_rail = 0.0 < x < d.length
+        phi = wheel_phi[j]
+        dphi = wheel_dphi[j]
+        z_rail = 0.0
+        v_rail = 0.0
+        slope = 0.0
+        if on_rail:
+            if x != wheel_x[j]:  # RK4 stages 2-3 (and 4 with the next step's 1) share positions
+                wheel_mode_values(x, d.length, phi, dphi)
+                wheel_x[j] = x
+            for k in range(nr):
+                z_rail += phi[k] * q[k]
+                v_rail += phi[k] * dq[k]
+                slope += dphi[k] * q[k]
+        if d.vehicle_kind == EIGHTH_CAR:
+            iv = n_track + 2 * j
+            iw = iv + 1
+            load = contact_force(d.contact_stiffness, y[iw], z_rail)
+            in_contact[j] = 1.0 if load > 0.0 else 0.0
+            spring = suspension_force(
+                d.suspension_stiffness, d.suspension_damping, y[iv], y[iw], y[n + iv], y[n + iw]
+            )
+            out[n + iv] = g - spring / d.sprung_mass
+            out[n + iw] = g + (spring - load) / d.wheel_mass
+        elif d.vehicle_kind == SPRUNG_MASS:
+            iv = n_track + j
+            # The spring's lower end rides on the rail: its velocity is dZr/dt + v dZr/dx.
+            load = suspension_force(
+                d.suspension_stiffness, d.suspension_damping, y[iv], z_rail, y[n + iv], v_rail + d.speed * slope
+            )
+            in_contact[j] = 1.0
+            out[n + iv] = g - load / d.sprung_mass
+        else:
+            load = d.axle_force
+            in_contact[j] = 1.0
+        if on_rail:
+            for k in range(nr):
+                force_on[k] += load * phi[k]
+
+    inv_rail = d.rail_inv_modal_mass
+    for k in range(nr):
+        out[n + k] = -d.rail_omega2[k] * q[k] + inv_rail * force_on[k]
+    inv_slab = d.slab_inv_mass
+    for m in range(nsm):
+        omega2 = d.slab_omega2[m]
+        for sl in range(ns):
+            j = m * ns + sl
+            out[n + nr + j] = -omega2 * slab[j] + inv_slab * force_on[nr + j]
+
+
+@njit(cache=True, fastmath=True)
+def rk4_advance(y, s, dt, n_steps, d, work, gen, wheel_phi, wheel_dphi, contact, counters):
+    """Advance ``y`` in place by ``n_steps`` classical RK4 steps of ``dt``; return the new ``s``.
+
+    ``work`` is (5, len(y)) scratch.  ``contact`` (3, nw): row 0 the contact
+    flags at the previous step start, rows 1-2 scratch.  ``counters`` (nw, 3)
+    accumulates, per wheel, [separations, separations that closed again within
+    3 steps (chatter: a physical separation lasts many steps), steps since the
+    last separation].
+    """
+    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
+    ny = y.shape[0]
+    nw = contact.shape[1]
+    previous, current, scratch = contact[0], contact[1], contact[2]
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    for _ in range(n_steps):
+        rhs(y, s, d, k1, gen, wheel_phi, wheel_dphi, current)
+        for j in range(nw):
+            if previous[j] > 0.5 and current[j] < 0.5:
+                counters[j, 0] += 1.0
+                counters[j, 2] = 0.0
+            elif previous[j] < 0.5 and current[j] > 0.5 and counters[j, 2] <= 3.0:
+                counters[j, 1] += 1.0
+            counters[j, 2] += 1.0
+            previous[j] = current[j]
+        for i in range(ny):
+            tmp[i] = y[i] + half * k1[i]
+        rhs(tmp, s + d.speed * half, d, k2, gen, wheel_phi, wheel_dphi, scratch)
+        for i in range(ny):
+            tmp[i] = y[i] + half * k2[i]
+        rhs(tmp, s + d.speed * half, d, k3, gen, wheel_phi, wheel_dphi, scratch)
+        for i in range(ny):
+            tmp[i] = y[i] + dt * k3[i]
+        rhs(tmp, s + d.speed * dt, d, k4, gen, wheel_phi, wheel_dphi, scratch)
+        for i in range(ny):
+            y[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+        s += d.speed * dt
+    return s

@@ -1,0 +1,155 @@
+"""Derived responses from states: deflections, velocities, accelerations and forces.
+
+All functions take states ``y`` of shape ``(..., 2 n_dof)`` (and rear-axle
+positions of shape ``(...)`` where the wheels matter) and return SI values,
+positive downward; forces follow :mod:`fst_ros.model.forces`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from . import modes
+from .forces import bearing_force, clip_force, contact_force, suspension_force
+from .kernel import EIGHTH_CAR, SPRUNG_MASS, rhs
+from .system import TrackModel
+
+
+def _split(model: TrackModel, y: np.ndarray):
+    n = model.n_dof
+    return y[..., :n], y[..., n:]
+
+
+def rail_deflection(model: TrackModel, y: np.ndarray, x: np.ndarray | float) -> np.ndarray:
+    """Rail deflection Z_r(x) (m), eq. 2; shape ``y.shape[:-1] + np.shape(x)``."""
+    u, _ = _split(model, y)
+    phi = modes.rail_mode_shapes(np.asarray(x, dtype=float), model.length, model.n_rail_modes)
+    return np.tensordot(u[..., model.rail_slice], phi, axes=([-1], [-1]))
+
+
+def rail_velocity(model: TrackModel, y: np.ndarray, x: np.ndarray | float) -> np.ndarray:
+    """Rail velocity dZ_r/dt at fixed x (m/s)."""
+    n = model.n_dof
+    return rail_deflection(model, np.concatenate([y[..., n:], y[..., n:]], axis=-1), x)
+
+
+def _slab_values(model: TrackModel, a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Slab field (from slab modal coordinates ``a``, shape (..., n_slabs * mns)) at x; NaN in joints."""
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    pitch, slab_length = model.config.track.slab_pitch, model.config.track.slab.length
+    index = np.clip(np.floor(x / pitch).astype(int), 0, model.n_slabs - 1)
+    local = x - model.slab_start[index]
+    inside = (local >= -1e-12) & (local <= slab_length + 1e-12)
+    shapes = modes.slab_mode_shapes(np.clip(local, 0, slab_length), slab_length, model.n_slab_modes)
+    a = a.reshape(a.shape[:-1] + (model.n_slab_modes, model.n_slabs))  # mode-major storage
+    values = np.einsum("...mp,pm->...p", a[..., :, index], shapes)
+    return np.where(inside, values, np.nan)
+
+
+def slab_deflection(model: TrackModel, y: np.ndarray, x: np.ndarray | float) -> np.ndarray:
+    """Slab deflection Z_s(x) (m), eq. 5; NaN where x lies in a joint."""
+    u, _ = _split(model, y)
+    return _slab_values(model, u[..., model.slab_slice], x)
+
+
+def slab_velocity(model: TrackModel, y: np.ndarray, x: np.ndarray | float) -> np.ndarray:
+    _, v = _split(model, y)
+    return _slab_values(model, v[..., model.slab_slice], x)
+
+
+def clip_forces(model: TrackModel, y: np.ndarray) -> np.ndarray:
+    """Force in every rail clip (N), eq. 4: > 0 compression, < 0 uplift; shape (..., n_clips)."""
+    u, v = _split(model, y)
+    clip = model.config.track.clip
+    phi = model.clip_phi.T
+    return clip_force(
+        clip.stiffness, clip.damping,
+        u[..., model.rail_slice] @ phi, _slab_values(model, u[..., model.slab_slice], model.clip_x),
+        v[..., model.rail_slice] @ phi, _slab_values(model, v[..., model.slab_slice], model.clip_x),
+    )
+
+
+def bearing_forces(model: TrackModel, y: np.ndarray) -> np.ndarray:
+    """Force of every slab bearing on the subgrade (N), eq. 4; shape (..., n_bearings)."""
+    u, v = _split(model, y)
+    bearing = model.config.track.bearing
+    return bearing_force(
+        bearing.stiffness, bearing.damping,
+        _slab_values(model, u[..., model.slab_slice], model.bearing_x),
+        _slab_values(model, v[..., model.slab_slice], model.bearing_x),
+    )
+
+
+def rail_at_wheels(model: TrackModel, y: np.ndarray, rear_position: np.ndarray) -> np.ndarray:
+    """Rail deflection under each axle (m), 0 off the rail; shape (..., n_wheels)."""
+    u, _ = _split(model, y)
+    x = model.wheel_positions(np.asarray(rear_position, dtype=float))
+    on_rail = (x > 0) & (x < model.length)
+    phi = modes.rail_mode_shapes(x, model.length, model.n_rail_modes)
+    return np.einsum("...k,...jk->...j", u[..., model.rail_slice], phi) * on_rail
+
+
+def vehicle_coordinates(model: TrackModel, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(Z_v, Z_w) per wheel (m); Z_w is NaN for a sprung mass (massless wheel), both for a force."""
+    u, _ = _split(model, y)
+    veh = u[..., model.vehicle_slice]
+    shape = y.shape[:-1] + (model.n_wheels,)
+    if model.vehicle_kind == EIGHTH_CAR:
+        return veh[..., 0::2], veh[..., 1::2]
+    if model.vehicle_kind == SPRUNG_MASS:
+        return veh, np.full(shape, np.nan)
+    return np.full(shape, np.nan), np.full(shape, np.nan)
+
+
+def contact_forces(model: TrackModel, y: np.ndarray, rear_position: np.ndarray) -> np.ndarray:
+    """Wheel-rail force P_j of each axle (N), the contact law after eq. 8; shape (..., n_wheels)."""
+    z_rail = rail_at_wheels(model, y, rear_position)
+    v = model.config.vehicle
+    if model.vehicle_kind == EIGHTH_CAR:
+        _, z_wheel = vehicle_coordinates(model, y)
+        return contact_force(model.config.contact.stiffness, z_wheel, z_rail)
+    if model.vehicle_kind == SPRUNG_MASS:
+        # The spring bears on the rail directly; its damper needs the convected rail velocity.
+        z_body, _ = vehicle_coordinates(model, y)
+        x = model.wheel_positions(np.asarray(rear_position, dtype=float))
+        on_rail = (x > 0) & (x < model.length)
+        u, vel = _split(model, y)
+        phi = modes.rail_mode_shapes(x, model.length, model.n_rail_modes)
+        dphi = modes.rail_mode_slopes(x, model.length, model.n_rail_modes)
+        v_rail = (np.einsum("...k,...jk->...j", vel[..., model.rail_slice], phi)
+                  + v.speed * np.einsum("...k,...jk->...j", u[..., model.rail_slice], dphi)) * on_rail
+        v_body = vel[..., model.vehicle_slice]
+        return suspension_force(v.suspension_stiffness, v.suspension_damping, z_body, z_rail, v_body, v_rail)
+    return np.full(y.shape[:-1] + (model.n_wheels,), model.static_wheel_load)
+
+
+@njit(cache=True)
+def _derivatives(ys, positions, d, n_scratch, n_wheels, n_rail):
+    out = np.empty_like(ys)
+    gen = np.zeros(n_scratch)
+    phi = np.zeros((n_wheels, n_rail))
+    dphi = np.zeros((n_wheels, n_rail))
+    flags = np.zeros(n_wheels)
+    for i in range(ys.shape[0]):
+        rhs(ys[i], positions[i], d, out[i], gen, phi, dphi, flags)
+    return out
+
+
+def derivatives(model: TrackModel, y: np.ndarray, rear_position: np.ndarray) -> np.ndarray:
+    """dy/dt (the same kernel as the integrator) for each state; accelerations in the second half."""
+    ys = np.ascontiguousarray(np.atleast_2d(y), dtype=float)
+    pos = np.ascontiguousarray(np.atleast_1d(np.asarray(rear_position, dtype=float)))
+    out = _derivatives(ys, pos, model.kernel_data, model.n_scratch, model.n_wheels, model.n_rail_modes)
+    return out.reshape(np.shape(y))
+
+
+def rail_acceleration(model: TrackModel, y: np.ndarray, rear_position: np.ndarray, x: float) -> np.ndarray:
+    """Rail acceleration d2Z_r/dt2 at fixed x (m/s^2)."""
+    dy = derivatives(model, y, rear_position)
+    return rail_velocity(model, dy, x)
+
+
+def slab_acceleration(model: TrackModel, y: np.ndarray, rear_position: np.ndarray, x: float) -> np.ndarray:
+    dy = derivatives(model, y, rear_position)
+    return slab_velocity(model, dy, x)

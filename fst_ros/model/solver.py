@@ -1,0 +1,141 @@
+"""Fixed-step classical RK4 over the compiled right-hand side.
+
+A small solver object in the manner of ``scipy.integrate._ivp``: inputs are
+validated at construction, :meth:`RK4Solver.advance` does the bookkeeping
+(time, step count, status) over the compiled kernel, and a failure during
+integration is reported through ``status`` and ``message``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .kernel import rhs, rk4_advance
+from .system import TrackModel
+
+
+class StabilityError(ValueError):
+    """The requested step is above the RK4 stability limit of the model."""
+
+
+def check_step(dt: float, dt_limit: float, allow_unstable: bool = False) -> None:
+    """Refuse a ``dt`` above the stability limit unless explicitly allowed."""
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt = {dt!r}: must be a finite number > 0 (s)")
+    if dt > dt_limit and not allow_unstable:
+        raise StabilityError(
+            f"dt = {dt:.6g} s is above the RK4 stability limit {dt_limit:.6g} s of this model "
+            f"(set by its highest eigenvalue, the wheel on the contact spring); use dt <= {dt_limit:.6g} s, "
+            "dt: auto, or allow_unstable to run it anyway (the contact will chatter)"
+        )
+
+
+class RK4Solver:
+    """Classical fixed-step RK4 of eq. 9-12.
+
+    Parameters
+    ----------
+    model : TrackModel
+        The system; its kernel data may be swapped between steps (:meth:`set_model`).
+    y0 : array, shape (2 n_dof,)
+        Initial state ``[u, du/dt]``.
+    dt : float
+        Step (s).  Refused above ``dt_limit`` unless ``allow_unstable``.
+    dt_limit : float
+        RK4 stability limit of ``model`` (s), from :func:`analysis.stability_limit`.
+    rear_position : float
+        Position (m) of the rear axle at ``t0``.
+    """
+
+    def __init__(
+        self,
+        model: TrackModel,
+        y0: np.ndarray,
+        dt: float,
+        dt_limit: float,
+        rear_position: float,
+        t0: float = 0.0,
+        allow_unstable: bool = False,
+    ):
+        check_step(dt, dt_limit, allow_unstable)
+        y0 = np.array(y0, dtype=float)
+        if y0.shape != (2 * model.n_dof,):
+            raise ValueError(f"y0 has shape {y0.shape}, the model needs ({2 * model.n_dof},)")
+        if not np.isfinite(y0).all():
+            raise ValueError("y0 must be finite")
+        self.model = model
+        self.dt = float(dt)
+        self.dt_limit = float(dt_limit)
+        self.allow_unstable = allow_unstable
+        self.y = y0
+        self.t0 = float(t0)
+        self.n_steps = 0
+        self.rear_position = float(rear_position)
+        self.status = "running"
+        self.message: str | None = None
+        n = 2 * model.n_dof
+        self._work = np.zeros((5, n))
+        self._gen = np.zeros(model.n_scratch)
+        self._wheel_phi = np.zeros((model.n_wheels, model.n_rail_modes))
+        self._wheel_dphi = np.zeros_like(self._wheel_phi)
+        self._contact = np.zeros((3, model.n_wheels))
+        self._counters = np.zeros((model.n_wheels, 3))
+        rhs(self.y, self.rear_position, model.kernel_data, self._work[0], self._gen,
+            self._wheel_phi, self._wheel_dphi, self._contact[0])
+
+    @property
+    def t(self) -> float:
+        """Current time (s); computed from the step count, so it does not drift."""
+        return self.t0 + self.n_steps * self.dt
+
+    @property
+    def separations(self) -> np.ndarray:
+        """Number of times each wheel lost contact."""
+        return self._counters[:, 0].copy()
+
+    @property
+    def chatter_events(self) -> np.ndarray:
+        """Per wheel, separations that closed again within 3 steps: RK4 contact chatter."""
+        return self._counters[:, 1].copy()
+
+    @property
+    def chattering(self) -> bool:
+        return bool(self._counters[:, 1].sum() > 0)
+
+    def advance(self, n_steps: int) -> int:
+        """Take ``n_steps`` RK4 steps (fewer only on failure); return how many were taken."""
+        if self.status != "running":
+            raise RuntimeError(f"attempt to step a {self.status} solver")
+        if n_steps <= 0:
+            return 0
+        self.rear_position = rk4_advance(
+            self.y, self.rear_position, self.dt, int(n_steps), self.model.kernel_data, self._work,
+            self._gen, self._wheel_phi, self._wheel_dphi, self._contact, self._counters,
+        )
+        self.n_steps += int(n_steps)
+        if not np.isfinite(self.y).all():
+            self.status = "failed"
+            self.message = f"state became non-finite by t = {self.t:.6g} s (dt = {self.dt:g} s)"
+        return int(n_steps)
+
+    def step(self) -> None:
+        """Take one RK4 step."""
+        self.advance(1)
+
+    def set_model(self, model: TrackModel, dt_limit: float, dt: float | None = None) -> None:
+        """Swap in a model with changed parameters (same DOFs) at this step boundary; keep the state."""
+        if model.n_dof != self.model.n_dof or model.n_wheels != self.model.n_wheels:
+            raise ValueError("the new model has a different number of degrees of freedom")
+        new_dt = self.dt if dt is None else float(dt)
+        check_step(new_dt, dt_limit, self.allow_unstable)
+        self.t0, self.n_steps = self.t, 0
+        self.model, self.dt_limit, self.dt = model, float(dt_limit), new_dt
+
+    def derivative(self) -> np.ndarray:
+        """dy/dt at the current state (accelerations in the second half)."""
+        out = np.empty_like(self.y)
+        rhs(self.y, self.rear_position, self.model.kernel_data, out, self._gen,
+            self._wheel_phi, self._wheel_dphi, self._contact[2])
+        return out

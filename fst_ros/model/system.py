@@ -1,0 +1,270 @@
+"""The assembled train/track system: layout, modal data and linear matrices.
+
+:class:`TrackModel` turns a validated :class:`~fst_ros.model.config.ModelConfig`
+into the geometry (clip, bearing and slab positions, DESIGN.md section 1), the
+modal quantities of eq. 2-6, the compiled kernel's data and, for the static
+solution and the stability limit, the linear matrices ``M u'' + C u' + K u = f``
+of the same equations with every wheel in contact.  Units SI, positive down.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import cached_property
+
+import numpy as np
+
+from . import modes
+from .config import ModelConfig, rail_length
+from .kernel import EIGHTH_CAR, MOVING_FORCE, SPRUNG_MASS, KernelData
+
+VEHICLE_KINDS = {"eighth_car": EIGHTH_CAR, "sprung_mass": SPRUNG_MASS, "moving_force": MOVING_FORCE}
+
+
+def _support_positions(n_slabs: int, pitch: float, spacing: float) -> np.ndarray:
+    """Clips (or bearings) uniformly at (i + 1/2) * spacing along the rail (DESIGN.md section 1)."""
+    count = int(round(n_slabs * pitch / spacing))
+    return (np.arange(count) + 0.5) * spacing
+
+
+class TrackModel:
+    """Geometry, modal data and matrices of one configuration (immutable)."""
+
+    def __init__(self, config: ModelConfig):
+        self.config = config
+        track, vehicle = config.track, config.vehicle
+        self.length = rail_length(config)
+        self.n_rail_modes = track.rail.modes
+        rail = track.rail
+        self.rail_modal_mass = rail.mass_per_length * self.length / 2.0
+        self.rail_omega2 = modes.rail_omega_squared(
+            rail.youngs_modulus, rail.second_moment, rail.mass_per_length, self.length, rail.modes
+        )
+        self.is_floating_slab = track.kind == "floating_slab"
+        if self.is_floating_slab:
+            slab = track.slab
+            self.n_slabs = track.n_slabs
+            self.n_slab_modes = slab.modes
+            joint = track.slab_pitch - slab.length
+            self.slab_start = np.arange(self.n_slabs) * track.slab_pitch + 0.5 * joint
+            self.slab_omega2 = modes.slab_omega_squared(
+                slab.youngs_modulus, slab.second_moment, slab.mass, slab.length, slab.modes
+            )
+            self.clip_x = _support_positions(self.n_slabs, track.slab_pitch, track.clip.spacing)
+            self.bearing_x = _support_positions(self.n_slabs, track.slab_pitch, track.bearing.spacing)
+            self.clip_slab = self._slab_of(self.clip_x, "clip")
+            self.bearing_slab = self._slab_of(self.bearing_x, "bearing")
+            self.clip_shape = modes.slab_mode_shapes(
+                self.clip_x - self.slab_start[self.clip_slab], slab.length, slab.modes
+            )
+            self.bearing_shape = modes.slab_mode_shapes(
+                self.bearing_x - self.slab_start[self.bearing_slab], slab.length, slab.modes
+            )
+            self.clips_per_slab = self._periodic(self.clip_slab, self.clip_shape, "clip")
+            self.bearings_per_slab = self._periodic(self.bearing_slab, self.bearing_shape, "bearing")
+        else:
+            self.n_slabs, self.n_slab_modes = 0, 1
+            self.clips_per_slab = self.bearings_per_slab = 0
+            self.slab_start = np.zeros(0)
+            self.slab_omega2 = np.zeros(1)
+            self.clip_x = self.bearing_x = np.zeros(0)
+            self.clip_slab = self.bearing_slab = np.zeros(0, dtype=np.int64)
+            self.clip_shape = self.bearing_shape = np.zeros((0, 1))
+        self.clip_phi = modes.rail_mode_shapes(self.clip_x, self.length, self.n_rail_modes).reshape(
+            len(self.clip_x), self.n_rail_modes
+        )
+        self.vehicle_kind = VEHICLE_KINDS[vehicle.kind]
+        self.wheel_offsets = np.asarray(vehicle.axle_offsets, dtype=float)
+        self.n_wheels = len(self.wheel_offsets)
+        dof_per_wheel = {EIGHTH_CAR: 2, SPRUNG_MASS: 1, MOVING_FORCE: 0}[self.vehicle_kind]
+        self.n_track_dof = self.n_rail_modes + self.n_slabs * self.n_slab_modes
+        self.n_dof = self.n_track_dof + dof_per_wheel * self.n_wheels
+        #: Length of the kernel's scratch vector (see kernel.rhs) (generalised forces, combined modes, clip loads, ...).
+        self.n_scratch = 2 * self.n_track_dof + len(self.clip_x) + 2 * self.n_slabs + self.n_wheels
+        self.rail_slice = slice(0, self.n_rail_modes)
+        self.slab_slice = slice(self.n_rail_modes, self.n_track_dof)
+        self.vehicle_slice = slice(self.n_track_dof, self.n_dof)
+        self.midpoint = 0.5 * self.length
+        self.mid_clips = self._nearest(self.clip_x, self.midpoint)
+        self.mid_bearings = self._nearest(self.bearing_x, self.midpoint)
+
+    # ----------------------------------------------------------------- geometry
+    def _slab_of(self, x: np.ndarray, what: str) -> np.ndarray:
+        slab_length = self.config.track.slab.length
+        index = np.clip(np.floor(x / self.config.track.slab_pitch).astype(np.int64), 0, self.n_slabs - 1)
+        local = x - self.slab_start[index]
+        outside = (local < -1e-12) | (local > slab_length + 1e-12)
+        if outside.any():
+            raise ValueError(f"{what} at x = {x[outside][0]:g} m falls in a slab joint; change its spacing")
+        return index
+
+    def _periodic(self, slab_index: np.ndarray, shapes: np.ndarray, what: str) -> int:
+        """Supports per slab; every slab must carry them at the same local positions."""
+        per_slab = len(slab_index) // self.n_slabs
+        expected = np.repeat(np.arange(self.n_slabs), per_slab)
+        if len(slab_index) != per_slab * self.n_slabs or not np.array_equal(slab_index, expected) or not np.allclose(
+            shapes, np.tile(shapes[:per_slab], (self.n_slabs, 1)), atol=1e-9
+        ):
+            raise ValueError(f"every slab must carry the same {what}s at the same positions")
+        return per_slab
+
+    def slab_dof(self, slab: np.ndarray | int, mode: np.ndarray | int) -> np.ndarray | int:
+        """Index in u of slab mode ``mode`` of slab ``slab`` (mode-major storage)."""
+        return self.n_rail_modes + np.asarray(mode) * self.n_slabs + np.asarray(slab)
+
+    @staticmethod
+    def _nearest(x: np.ndarray, target: float) -> np.ndarray:
+        if len(x) == 0:
+            return np.zeros(0, dtype=np.int64)
+        distance = np.abs(x - target)
+        return np.flatnonzero(distance <= distance.min() + 1e-9)
+
+    def wheel_positions(self, rear_position: float | np.ndarray) -> np.ndarray:
+        """Axle positions x_pj (m), eq. 1; shape ``(..., n_wheels)``."""
+        return np.add.outer(rear_position, self.wheel_offsets)
+
+    @property
+    def static_wheel_load(self) -> float:
+        """Static load per axle (N): the 1/8 car's weight, the sprung weight or the moving force."""
+        v, g = self.config.vehicle, self.config.gravity
+        if self.vehicle_kind == EIGHTH_CAR:
+            return (v.sprung_mass + v.wheel_mass) * g
+        if self.vehicle_kind == SPRUNG_MASS:
+            return v.sprung_mass * g
+        return v.force if v.force is not None else (v.sprung_mass + v.wheel_mass) * g
+
+    def passage_duration(self) -> float:
+        """Time (s) until the front axle reaches the rail end x = l."""
+        v = self.config.vehicle
+        return (self.length - v.start_position - self.wheel_offsets.max()) / v.speed
+
+    # ------------------------------------------------------------ kernel data
+    @cached_property
+    def kernel_data(self) -> KernelData:
+        c = self.config
+        v = c.vehicle
+        return KernelData(
+            rail_omega2=np.ascontiguousarray(self.rail_omega2),
+            rail_inv_modal_mass=1.0 / self.rail_modal_mass,
+            length=float(self.length),
+            slab_omega2=np.ascontiguousarray(self.slab_omega2),
+            slab_inv_mass=1.0 / c.track.slab.mass,
+            n_slabs=int(self.n_slabs),
+            clip_phi=np.ascontiguousarray(self.clip_phi),
+            clip_shape=np.ascontiguousarray(self.clip_shape[: self.clips_per_slab]),
+            clip_stiffness=float(c.track.clip.stiffness),
+            clip_damping=float(c.track.clip.damping),
+            bearing_shape=np.ascontiguousarray(self.bearing_shape[: self.bearings_per_slab]),
+            bearing_stiffness=float(c.track.bearing.stiffness),
+            bearing_damping=float(c.track.bearing.damping),
+            vehicle_kind=int(self.vehicle_kind),
+            wheel_offsets=np.ascontiguousarray(self.wheel_offsets),
+            speed=float(v.speed),
+            sprung_mass=float(v.sprung_mass),
+            wheel_mass=float(v.wheel_mass),
+            suspension_stiffness=float(v.suspension_stiffness),
+            suspension_damping=float(v.suspension_damping),
+            contact_stiffness=float(c.contact.stiffness),
+            axle_force=float(self.static_wheel_load if self.vehicle_kind == MOVING_FORCE else 0.0),
+            gravity=float(c.gravity),
+        )
+
+    # -------------------------------------------------------- linear matrices
+    @cached_property
+    def mass_diagonal(self) -> np.ndarray:
+        """Diagonal of M: rail modal mass m_r l/2 (eq. 3), slab mass M_s (eq. 6), vehicle masses."""
+        m = np.empty(self.n_dof)
+        m[self.rail_slice] = self.rail_modal_mass
+        m[self.slab_slice] = self.config.track.slab.mass
+        v = self.config.vehicle
+        if self.vehicle_kind == EIGHTH_CAR:
+            m[self.vehicle_slice] = np.tile([v.sprung_mass, v.wheel_mass], self.n_wheels)
+        elif self.vehicle_kind == SPRUNG_MASS:
+            m[self.vehicle_slice] = v.sprung_mass
+        return m
+
+    @cached_property
+    def track_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """(C, K) of the track alone (rail, clips, slabs, bearings) on the track DOFs."""
+        nt, nr = self.n_track_dof, self.n_rail_modes
+        track = self.config.track
+        stiffness = np.zeros((nt, nt))
+        damping = np.zeros((nt, nt))
+        idx = np.arange(nt)
+        stiffness[idx, idx] = self.mass_diagonal[:nt] * np.concatenate(
+            [self.rail_omega2, np.repeat(self.slab_omega2, self.n_slabs)]
+        )
+        if self.is_floating_slab:
+            nsm = self.n_slab_modes
+            # Clip i couples rail and slab through b_i = [phi(x_i), -X(x_i)] (eq. 9-10).
+            b = np.zeros((len(self.clip_x), nt))
+            b[:, :nr] = self.clip_phi
+            cols = self.slab_dof(self.clip_slab[:, None], np.arange(nsm))
+            np.put_along_axis(b, cols, -self.clip_shape, axis=1)
+            stiffness += track.clip.stiffness * b.T @ b
+            damping += track.clip.damping * b.T @ b
+            # Bearing i: b_i = X(x_i) on its slab (eq. 10).
+            b = np.zeros((len(self.bearing_x), nt))
+            cols = self.slab_dof(self.bearing_slab[:, None], np.arange(nsm))
+            np.put_along_axis(b, cols, self.bearing_shape, axis=1)
+            stiffness += track.bearing.stiffness * b.T @ b
+            damping += track.bearing.damping * b.T @ b
+        return damping, stiffness
+
+    def wheel_rail_shapes(self, rear_position: float) -> tuple[np.ndarray, np.ndarray]:
+        """phi_k and d phi_k/dx at each axle, zero for an axle off the rail; (nw, nr) each."""
+        x = self.wheel_positions(rear_position)
+        on_rail = (x > 0) & (x < self.length)
+        phi = modes.rail_mode_shapes(x, self.length, self.n_rail_modes) * on_rail[:, None]
+        dphi = modes.rail_mode_slopes(x, self.length, self.n_rail_modes) * on_rail[:, None]
+        return phi, dphi
+
+    def linear_system(self, rear_position: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(M, C, K, f) of eq. 9-12 at a vehicle position, every wheel in contact (linearised).
+
+        ``M u'' + C u' + K u = f``; ``f`` holds gravity on the vehicle and a moving force.
+        """
+        n, nt = self.n_dof, self.n_track_dof
+        damping = np.zeros((n, n))
+        stiffness = np.zeros((n, n))
+        c_track, k_track = self.track_matrices
+        damping[:nt, :nt] = c_track
+        stiffness[:nt, :nt] = k_track
+        force = np.zeros(n)
+        phi, dphi = self.wheel_rail_shapes(rear_position)
+        v, g = self.config.vehicle, self.config.gravity
+        nr = self.n_rail_modes
+        for j in range(self.n_wheels):
+            if self.vehicle_kind == EIGHTH_CAR:
+                iv, iw = nt + 2 * j, nt + 2 * j + 1
+                e = np.zeros(n)
+                e[iv], e[iw] = 1.0, -1.0
+                stiffness += v.suspension_stiffness * np.outer(e, e)
+                damping += v.suspension_damping * np.outer(e, e)
+                e = np.zeros(n)
+                e[iw] = 1.0
+                e[:nr] = -phi[j]
+                stiffness += self.config.contact.stiffness * np.outer(e, e)
+                force[iv], force[iw] = v.sprung_mass * g, v.wheel_mass * g
+            elif self.vehicle_kind == SPRUNG_MASS:
+                iv = nt + j
+                e = np.zeros(n)
+                e[iv] = 1.0
+                e[:nr] = -phi[j]
+                slope = np.zeros(n)
+                slope[:nr] = dphi[j]
+                stiffness += v.suspension_stiffness * np.outer(e, e)
+                stiffness -= v.suspension_damping * v.speed * np.outer(e, slope)
+                damping += v.suspension_damping * np.outer(e, e)
+                force[iv] = v.sprung_mass * g
+            else:
+                force[:nr] += self.static_wheel_load * phi[j]
+        return self.mass_diagonal, damping, stiffness, force
+
+    def with_changes(self, **dotted: object) -> TrackModel:
+        """A new model with dotted config keys changed (validated), e.g. ``track.clip.stiffness``."""
+        return TrackModel(self.config.replace(**dotted))
+
+
+def replace_config(config: ModelConfig, **changes: object) -> ModelConfig:
+    return dataclasses.replace(config, **changes)
