@@ -46,6 +46,9 @@ setup(
     entry_points={
         "console_scripts": [
             "fst-sim = fst_ros.cli:main",
+            "sim_node = fst_ros.sim_node:main",
+            "recorder_node = fst_ros.recorder_node:main",
+            "fst-replay = fst_ros.replay:main",
         ],
     },
 )

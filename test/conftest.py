@@ -1,0 +1,45 @@
+"""Shared test fixtures: an isolated ROS 2 environment for every test that starts DDS."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+_domains = itertools.count(0)
+
+
+def _domain_base() -> int:
+    # Domains 1..100 are split between concurrent pytest processes by pid, so two CI
+    # runs on one machine do not share a domain; within a run each test gets a new one.
+    return 1 + (os.getpid() % 5) * 20
+
+
+@pytest.fixture
+def ros_env(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
+    """Environment for DDS participants: loopback discovery only, a domain of its own, logs in tmp.
+
+    Applied to this process (for rclpy in the test) and returned for subprocesses.
+    """
+    domain = str(_domain_base() + next(_domains) % 20)
+    values = {
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "ROS_DOMAIN_ID": domain,
+        "ROS_LOG_DIR": str(tmp_path / "ros_log"),
+        "PYTHONUNBUFFERED": "1",
+    }
+    for key, value in values.items():
+        monkeypatch.setenv(key, value)
+    env = dict(os.environ)
+    env.update(values)
+    return env
+
+
+@pytest.fixture
+def venv_bin() -> Path:
+    """Directory of the running interpreter's scripts (fst-sim, sim_node, ...)."""
+    return Path(sys.executable).parent
