@@ -35,7 +35,7 @@ setup(
             "ros-jazzy-std-srvs==5.3.6",
             "ros-jazzy-rcl-interfaces==2.0.3",
         ],
-        "record": ["mcap>=1.2", "mcap-ros2-support>=0.5", "rerun-sdk==0.41.0"],
+        "record": ["mcap>=1.6", "mcap-ros2-support>=0.5", "rerun-sdk==0.41.0", "rosbags>=0.10"],  # rosbags: numpy CDR decoding on replay
         "dev": ["pytest>=8", "ruff>=0.5", "rosbags>=0.10"],
     },
     zip_safe=True,
