@@ -116,6 +116,11 @@ def stability_limit(model: TrackModel, n_positions: int = 1) -> float:
     return limit
 
 
+def support_modulus(clip_stiffness: float, clip_spacing: float, bearing_stiffness: float, bearing_spacing: float) -> float:
+    """Modulus u of the track support (N/m^2), Table 5: Kp/Hp and Kb/Hb in series."""
+    return 1.0 / (clip_spacing / clip_stiffness + bearing_spacing / bearing_stiffness)
+
+
 def natural_frequencies(model: TrackModel, rear_position: float | None = None, with_vehicle: bool = False) -> np.ndarray:
     """Undamped natural frequencies (Hz), ascending, of the track (or track + vehicle)."""
     if with_vehicle:
@@ -138,6 +143,7 @@ __all__ = [
     "rk4_ray_limit",
     "stability_limit",
     "state_matrix",
+    "support_modulus",
     "static_rail_deflection",
     "static_state",
     "zero_state",

@@ -201,10 +201,10 @@ def rk4_advance(y, s, dt, n_steps, d, work, gen, wheel_phi, wheel_dphi, contact,
     """Advance ``y`` in place by ``n_steps`` classical RK4 steps of ``dt``; return the new ``s``.
 
     ``work`` is (5, len(y)) scratch.  ``contact`` (3, nw): row 0 the contact
-    flags at the previous step start, rows 1-2 scratch.  ``counters`` (nw, 3)
-    accumulates, per wheel, [separations, separations that closed again within
-    3 steps (chatter: a physical separation lasts many steps), steps since the
-    last separation].
+    flags at the previous step start, rows 1-2 scratch.  ``counters`` (nw, 2)
+    accumulates, per wheel, [separations, separations in the middle half of the
+    rail].  On a smooth track a wheel stays on the rail away from the ends;
+    repeated separations there are the signature of RK4 contact chatter.
     """
     k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     ny = y.shape[0]
@@ -217,10 +217,9 @@ def rk4_advance(y, s, dt, n_steps, d, work, gen, wheel_phi, wheel_dphi, contact,
         for j in range(nw):
             if previous[j] > 0.5 and current[j] < 0.5:
                 counters[j, 0] += 1.0
-                counters[j, 2] = 0.0
-            elif previous[j] < 0.5 and current[j] > 0.5 and counters[j, 2] <= 3.0:
-                counters[j, 1] += 1.0
-            counters[j, 2] += 1.0
+                x = s + d.wheel_offsets[j]
+                if 0.25 * d.length < x < 0.75 * d.length:
+                    counters[j, 1] += 1.0
             previous[j] = current[j]
         for i in range(ny):
             tmp[i] = y[i] + half * k1[i]

@@ -78,10 +78,12 @@ def slab_mode_shapes(x_local: np.ndarray, slab_length: float, n_modes: int) -> n
     if n_modes >= 3:
         roots = free_free_roots(n_modes - 2)
         coefficients = free_free_coefficients(roots)
-        for m, (root, c) in enumerate(zip(roots, coefficients, strict=True), start=2):
+        # 1 - C_m without cancellation (sinh - cosh = -exp(-r)); it is ~exp(-r) and multiplies exp(r) below.
+        one_minus_c = (np.cos(roots) - np.sin(roots) - np.exp(-roots)) / (np.sinh(roots) - np.sin(roots))
+        for m, (root, c, c_defect) in enumerate(zip(roots, coefficients, one_minus_c, strict=True), start=2):
             arg = root * xi
             # cosh - C sinh written without the cancellation of two large numbers.
-            hyperbolic = 0.5 * ((1.0 - c) * np.exp(arg) + (1.0 + c) * np.exp(-arg))
+            hyperbolic = 0.5 * (c_defect * np.exp(arg) + (1.0 + c) * np.exp(-arg))
             shapes[..., m] = hyperbolic + np.cos(arg) - c * np.sin(arg)
     return shapes
 

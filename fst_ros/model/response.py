@@ -28,10 +28,15 @@ def rail_deflection(model: TrackModel, y: np.ndarray, x: np.ndarray | float) -> 
     return np.tensordot(u[..., model.rail_slice], phi, axes=([-1], [-1]))
 
 
-def rail_velocity(model: TrackModel, y: np.ndarray, x: np.ndarray | float) -> np.ndarray:
-    """Rail velocity dZ_r/dt at fixed x (m/s)."""
+def rates(model: TrackModel, y: np.ndarray) -> np.ndarray:
+    """A state whose displacement half holds ``y``'s velocities (for velocity or, given dy/dt, acceleration fields)."""
     n = model.n_dof
-    return rail_deflection(model, np.concatenate([y[..., n:], y[..., n:]], axis=-1), x)
+    return np.concatenate([y[..., n:], y[..., n:]], axis=-1)
+
+
+def rail_velocity(model: TrackModel, y: np.ndarray, x: np.ndarray | float) -> np.ndarray:
+    """Rail velocity dZ_r/dt at fixed x (m/s); given dy/dt instead of y, the acceleration."""
+    return rail_deflection(model, rates(model, y), x)
 
 
 def _slab_values(model: TrackModel, a: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -62,7 +62,8 @@ class RunResult:
     rear_positions: np.ndarray
     wall_time_s: float
     separations: np.ndarray
-    chatter_events: np.ndarray
+    interior_separations: np.ndarray
+    chattering: bool
     status: str
     message: str | None
     derivatives: np.ndarray = field(init=False)
@@ -101,7 +102,8 @@ def run(
     keep = taken + 1
     return RunResult(
         model=model, plan=plan, t=times[:keep], states=states[:keep], rear_positions=positions[:keep],
-        wall_time_s=wall, separations=solver.separations, chatter_events=solver.chatter_events,
+        wall_time_s=wall, separations=solver.separations, interior_separations=solver.interior_separations,
+        chattering=solver.chattering,
         status=solver.status, message=solver.message,
     )
 
@@ -120,7 +122,7 @@ def channels(result: RunResult) -> dict[str, np.ndarray]:
     }
     z_body, z_wheel = response.vehicle_coordinates(model, y)
     out["sprung_mass_deflection"] = z_body
-    out["sprung_mass_acceleration"] = response.vehicle_coordinates(model, dy)[0]
+    out["sprung_mass_acceleration"] = response.vehicle_coordinates(model, response.rates(model, dy))[0]
     out["wheel_deflection"] = z_wheel
     if model.is_floating_slab:
         x_probe = model.bearing_x[model.mid_bearings]
@@ -150,7 +152,11 @@ def summary(result: RunResult, ch: dict[str, np.ndarray] | None = None) -> dict:
         static = analysis.static_rail_deflection(model, result.rear_positions, model.midpoint)
         static_max = float(static.max())
         p_static = model.static_wheel_load
-        p_max = float(ch["contact_force"].max())
+        # eq. 14 over the middle half of the rail: at the ends the simply supported rail
+        # (and a wheel arriving from rigid ground) give transients that are the model's, not the track's.
+        x_axles = model.wheel_positions(result.rear_positions)
+        interior = (x_axles > 0.25 * model.length) & (x_axles < 0.75 * model.length)
+        p_max = float(np.where(interior, ch["contact_force"], -np.inf).max())
         out.update(
             static_midpoint_rail_deflection_max=static_max,
             impact_factor=(out["midpoint_rail_deflection_max"] - static_max) / static_max,  # eq. 13
@@ -159,6 +165,7 @@ def summary(result: RunResult, ch: dict[str, np.ndarray] | None = None) -> dict:
             mid_clip_force_min=float(ch["mid_clip_force"].min()),
             mid_bearing_force_max=float(ch["mid_bearing_force"].max()),
             contact_force_max=p_max,
+            contact_force_max_whole_run=float(ch["contact_force"].max()),
             static_contact_force=p_static,
         )
     if model.vehicle_kind == analysis.SPRUNG_MASS:
@@ -175,7 +182,8 @@ def summary(result: RunResult, ch: dict[str, np.ndarray] | None = None) -> dict:
         status=result.status,
         message=result.message,
         contact_separations=[int(v) for v in result.separations],
-        contact_chatter=bool(result.chatter_events.sum() > 0),
+        contact_separations_interior=[int(v) for v in result.interior_separations],
+        contact_chatter=result.chattering,
         config=model.config.to_dict(),
     )
     return out

@@ -15,6 +15,9 @@ import numpy as np
 from .kernel import rhs, rk4_advance
 from .system import TrackModel
 
+#: Separations in the middle half of the rail, per wheel, that flag contact chatter.
+CHATTER_SEPARATIONS = 3
+
 
 class StabilityError(ValueError):
     """The requested step is above the RK4 stability limit of the model."""
@@ -81,7 +84,7 @@ class RK4Solver:
         self._wheel_phi = np.zeros((model.n_wheels, model.n_rail_modes))
         self._wheel_dphi = np.zeros_like(self._wheel_phi)
         self._contact = np.zeros((3, model.n_wheels))
-        self._counters = np.zeros((model.n_wheels, 3))
+        self._counters = np.zeros((model.n_wheels, 2))
         rhs(self.y, self.rear_position, model.kernel_data, self._work[0], self._gen,
             self._wheel_phi, self._wheel_dphi, self._contact[0])
 
@@ -96,13 +99,18 @@ class RK4Solver:
         return self._counters[:, 0].copy()
 
     @property
-    def chatter_events(self) -> np.ndarray:
-        """Per wheel, separations that closed again within 3 steps: RK4 contact chatter."""
+    def interior_separations(self) -> np.ndarray:
+        """Per wheel, losses of contact in the middle half of the rail."""
         return self._counters[:, 1].copy()
 
     @property
     def chattering(self) -> bool:
-        return bool(self._counters[:, 1].sum() > 0)
+        """Contact chatter: a wheel lost contact repeatedly (>= CHATTER_SEPARATIONS) away from the rail ends.
+
+        Above the stability limit the contact mode grows until the wheel leaves the
+        rail every few steps; on a smooth track a stable run keeps contact there.
+        """
+        return bool(self._counters[:, 1].max(initial=0.0) >= CHATTER_SEPARATIONS)
 
     def advance(self, n_steps: int) -> int:
         """Take ``n_steps`` RK4 steps (fewer only on failure); return how many were taken."""

@@ -1,0 +1,194 @@
+"""The coupled floating-slab model: kernel vs assembled equations, statics, stability, paper results."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fst_ros.model import analysis, response, simulate
+from fst_ros.model.config import load_config
+from fst_ros.model.solver import RK4Solver, StabilityError
+from fst_ros.model.system import TrackModel
+
+
+@pytest.fixture(scope="module")
+def fst():
+    return TrackModel(load_config(preset="paper_fst"))
+
+
+@pytest.fixture(scope="module")
+def fst_limit(fst):
+    return analysis.stability_limit(fst)
+
+
+def _perturbed_in_contact(model, rear, rng):
+    """A random state near static equilibrium in which every wheel still presses on the rail."""
+    y = analysis.static_state(model, rear)
+    n = model.n_dof
+    y[: model.n_track_dof] += rng.normal(scale=2e-4, size=model.n_track_dof)
+    y[n : n + model.n_track_dof] += rng.normal(scale=1e-2, size=model.n_track_dof)
+    y[n + model.n_track_dof :] += rng.normal(scale=1e-2, size=n - model.n_track_dof)
+    z_rail = response.rail_at_wheels(model, y, rear)
+    if model.vehicle_kind == 0:
+        y[model.n_track_dof + 1 : n : 2] = z_rail + 2e-6  # wheels pressed 2 um into the contact spring
+    return y
+
+
+@pytest.mark.parametrize(
+    "preset, overrides",
+    [
+        ("paper_fst", {}),
+        ("paper_validation", {"vehicle.suspension_damping": 5e4}),  # exercises the convected damper term
+        ("paper_validation", {"vehicle.kind": "moving_force", "vehicle.axle_offsets": [0.0, 3.0]}),
+    ],
+)
+def test_kernel_equals_assembled_linear_equations(preset, overrides):
+    """The compiled RHS (loops over clips, bearings, wheels) equals M^-1 (f - K u - C du) of eq. 9-12
+    built independently as dense matrices, for random states with every wheel in contact."""
+    model = TrackModel(load_config(preset=preset, overrides=overrides))
+    rng = np.random.default_rng(1)
+    for rear in (0.4 * model.length, 0.1 * model.length + 0.123):
+        y = _perturbed_in_contact(model, rear, rng)
+        mass, damping, stiffness, force = model.linear_system(rear)
+        n = model.n_dof
+        expected = (force - stiffness @ y[:n] - damping @ y[n:]) / mass
+        got = response.derivatives(model, y, rear)
+        np.testing.assert_allclose(got[:n], y[n:], rtol=0, atol=0)
+        np.testing.assert_allclose(got[n:], expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+
+
+def test_static_equilibrium_carries_the_train_through_clips_and_bearings(fst):
+    rear = 30.0  # all four wheels on the rail, far from the ends
+    y = analysis.static_state(fst, rear)
+    total = 4 * fst.static_wheel_load
+    assert fst.static_wheel_load == pytest.approx((5978.75 + 890.0) * 9.81)
+    # The rail is simply supported at its ends, so a sliver of the load goes there; the rest
+    # passes through the clips to the slabs, and through the bearings to the subgrade.
+    assert response.clip_forces(fst, y).sum() == pytest.approx(total, rel=2e-3)
+    assert response.bearing_forces(fst, y).sum() == pytest.approx(total, rel=2e-3)
+    np.testing.assert_allclose(response.contact_forces(fst, y, rear), fst.static_wheel_load, rtol=1e-9)
+    # The fast track-only static solve (eq. 13) agrees with the full one.
+    mid = analysis.static_rail_deflection(fst, np.array([rear]), 52.0)[0]
+    assert mid == pytest.approx(response.rail_deflection(fst, y, 52.0), rel=1e-9)
+
+
+def test_stability_limit_is_where_the_rk4_amplification_crosses_one(fst, fst_limit):
+    # Independent check: spectral radius of the RK4 amplification matrix R(h A) of the linearised system.
+    a = analysis.state_matrix(fst, 0.5 * (fst.length - 20.0))
+    eigenvalues = np.linalg.eigvals(a)
+
+    def radius(h):
+        z = h * eigenvalues
+        return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24).max()
+
+    assert radius(0.995 * fst_limit) <= 1.0 + 1e-12
+    assert radius(1.01 * fst_limit) > 1.0
+    # DESIGN.md: about 85 us for Kc = 8e10.
+    assert 75e-6 < fst_limit < 95e-6
+    assert analysis.rk4_ray_limit(np.array([1j]))[0] == pytest.approx(2 * np.sqrt(2), rel=1e-12)
+
+
+def test_dt_above_the_limit_is_refused(fst, fst_limit):
+    y0 = analysis.initial_state(fst)
+    with pytest.raises(StabilityError, match="above the RK4 stability limit"):
+        RK4Solver(fst, y0, 1.01 * fst_limit, fst_limit, 0.0)
+    cfg = load_config(preset="paper_fst", overrides={"solver.dt": 1.01 * fst_limit})
+    with pytest.raises(StabilityError):
+        simulate.plan_steps(TrackModel(cfg), fst_limit)
+
+
+def test_forced_unstable_run_is_flagged_as_chatter_and_stable_run_is_not(fst_limit):
+    def run(factor):
+        dt = factor * fst_limit
+        cfg = load_config(
+            preset="paper_fst",
+            overrides={"solver.dt": dt, "solver.output_interval": 20 * dt, "solver.duration": 1.0, "solver.allow_unstable": True},
+        )
+        return simulate.summary(simulate.run(cfg, dt_limit=fst_limit))
+
+    unstable = run(1.3)
+    assert unstable["contact_chatter"] is True
+    assert max(unstable["contact_separations_interior"]) >= 3
+    stable = run(0.95)
+    assert stable["contact_chatter"] is False
+    assert stable["contact_separations_interior"] == [0, 0, 0, 0]
+
+
+@pytest.fixture(scope="module")
+def passage(fst_limit):
+    """The paper_fst passage at 22 m/s, dt = 40 us (Section 4)."""
+    result = simulate.run(load_config(preset="paper_fst"), dt_limit=fst_limit)
+    return result, simulate.summary(result)
+
+
+def test_paper_fst_passage_reproduces_section_4(passage):
+    result, summary = passage
+    assert result.status == "running"
+    # Section 4: maximum midpoint deflection about 3.5 mm; Fig. 13: clip force about 19 kN down and 1 kN up.
+    assert summary["midpoint_rail_deflection_max"] == pytest.approx(3.5e-3, rel=0.05)
+    assert summary["mid_clip_force_max"] == pytest.approx(19e3, rel=0.1)
+    assert -1.5e3 < summary["mid_clip_force_min"] < -0.5e3
+    # Dynamics add a little to the static deflection at this speed (eq. 13), contact force likewise (eq. 14).
+    assert 0 < summary["impact_factor"] < 0.1
+    assert 0 < summary["contact_force_increase_rate"] < 10
+    assert summary["contact_chatter"] is False
+
+
+def test_halving_dt_changes_the_deflection_by_less_than_1e_3(passage, fst_limit):
+    _, summary = passage
+    fine = simulate.run(load_config(preset="paper_fst", overrides={"solver.dt": 2e-5}), dt_limit=fst_limit)
+    fine_max = simulate.summary(fine)["midpoint_rail_deflection_max"]
+    assert abs(fine_max - summary["midpoint_rail_deflection_max"]) < 1e-3 * fine_max
+
+
+def test_cli_run_writes_summary_and_timeseries(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "fst_ros.cli", "run", "--preset", "paper_validation", "--out", str(out),
+         "--set", "track.rail.modes=3", "--snapshots", "0.45"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("midpoint_rail_deflection_max", "midpoint_rail_deflection_time", "sprung_mass_acceleration_max_abs",
+                "dt", "dt_limit", "steps", "wall_time_s", "real_time_factor", "config"):
+        assert key in summary
+    assert summary["config"]["track"]["rail"]["modes"] == 3
+    data = np.load(out / "timeseries.npz")
+    assert data["t"].shape == data["midpoint_rail_deflection"].shape
+    assert data["midpoint_rail_deflection"].max() == pytest.approx(summary["midpoint_rail_deflection_max"])
+    assert data["rail_profile"].shape == (1, data["profile_x"].size)
+
+
+@pytest.mark.parametrize(
+    "override, words",
+    [
+        ("track.slab.mass=-5", ["track.slab.mass", "-5", "> 0"]),
+        ("vehicle.speed=0", ["vehicle.speed", "0", "> 0"]),
+        ("vehicle.speed=.nan", ["vehicle.speed", "nan", "finite"]),
+        ("track.clip.stifness=1e8", ["track.clip.stifness", "unknown key", "stiffness"]),
+        ("track.rail.modes=seventy", ["track.rail.modes", "seventy", "integer"]),
+        ("solver.dt=1e-3", ["dt", "stability limit"]),
+    ],
+)
+def test_cli_refuses_bad_values_with_one_line(tmp_path, override, words):
+    proc = subprocess.run(
+        [sys.executable, "-m", "fst_ros.cli", "run", "--preset", "paper_fst", "--set", override, "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    for word in words:
+        assert word in lines[0]
+    assert not (tmp_path / "summary.json").exists()
+
+
+def test_yaml_reads_exponents_without_a_dot_as_numbers(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("track:\n  clip: {stiffness: 25e6}\nsolver: {dt: 4e-5}\n")
+    cfg = load_config(path)
+    assert cfg.track.clip.stiffness == 25e6
+    assert cfg.solver.dt == 4e-5
