@@ -40,6 +40,9 @@ def _perturbed_in_contact(model, rear, rng):
     "preset, overrides",
     [
         ("paper_fst", {}),
+        # Odd clip counts exercise the kernel's mirror pairing: 3 pairs (6 clips); 2 pairs + a middle clip.
+        ("paper_fst", {"track.n_slabs": 3, "vehicle.axle_offsets": [0.0, 1.0]}),
+        ("paper_fst", {"track.n_slabs": 5, "track.clip.spacing": 1.3, "track.rail.modes": 9, "vehicle.axle_offsets": [0.0]}),
         ("paper_validation", {"vehicle.suspension_damping": 5e4}),  # exercises the convected damper term
         ("paper_validation", {"vehicle.kind": "moving_force", "vehicle.axle_offsets": [0.0, 3.0]}),
     ],

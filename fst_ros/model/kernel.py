@@ -30,7 +30,9 @@ class KernelData(NamedTuple):
     slab_omega2: np.ndarray  # (mns,) eq. 6
     slab_inv_mass: float  # 1 / M_s, eq. 6
     n_slabs: int
-    clip_phi: np.ndarray  # (nc, nr) phi_k(x_si)
+    n_clips: int
+    clip_phi_half: np.ndarray  # (ceil(nc / 2), nr) phi_k(x_si) of the first half of the clips
+    rail_mode_sign: np.ndarray  # (nr,) phi_k(l - x) / phi_k(x): +1 odd, -1 even mode numbers
     clip_shape: np.ndarray  # (clips per slab, mns) X_m at each clip of a slab (same on every slab)
     clip_stiffness: float  # Kp, N/m
     clip_damping: float  # Cp, N s/m
@@ -78,7 +80,7 @@ def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
     nr = d.rail_omega2.shape[0]
     nsm = d.slab_omega2.shape[0]
     ns = d.n_slabs
-    n_clips = d.clip_phi.shape[0]
+    n_clips = d.n_clips
     n_track = nr + ns * nsm
     q = y[:nr]
     dq = y[n : n + nr]
@@ -91,7 +93,9 @@ def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
     slab_combined = scratch[n_track + nr + n_clips : n_track + nr + n_clips + ns * nsm]
     z_slab = scratch[n_track + nr + n_clips + ns * nsm : n_track + nr + n_clips + ns * nsm + ns]
     v_slab = scratch[n_track + nr + n_clips + ns * nsm + ns : n_track + nr + n_clips + ns * nsm + 2 * ns]
-    wheel_x = scratch[n_track + nr + n_clips + ns * nsm + 2 * ns :]  # where wheel_phi was evaluated
+    tail = n_track + nr + n_clips + ns * nsm + 2 * ns
+    mirrored = scratch[tail : tail + nr]  # sign_k * combined_k: the combined vector seen from the mirror clip
+    wheel_x = scratch[tail + nr :]  # where wheel_phi was evaluated
     force_on[:] = 0.0
 
     # Rail clips (eq. 4): F = Kp (Zr - Zs) + Cp (dZr - dZs), the law of forces.clip_force.
@@ -111,15 +115,52 @@ def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
             shape = d.clip_shape[c, m]
             for sl in range(ns):
                 clip_load[sl * cps + c] -= shape * slab_combined[m * ns + sl]
-    for i in range(n_clips):  # one pass over phi: the row stays in L1 between its two uses
-        row = d.clip_phi[i]
-        rail_term = 0.0
+    # The clips lie symmetrically about l/2, where phi_k(l - x) = sign_k phi_k(x) with
+    # sign_k = +1 for odd and -1 for even mode numbers: one row of phi serves a clip and
+    # its mirror image, rows are taken two at a time, and each row stays in L1 between
+    # the deflection pass and the force pass.
+    sign = d.rail_mode_sign
+    for k in range(nr):
+        mirrored[k] = sign[k] * combined[k]
+    n_pairs = n_clips // 2
+    i = 0
+    while i < n_pairs:
+        two = i + 1 < n_pairs
+        row_a = d.clip_phi_half[i]
+        row_b = d.clip_phi_half[i + 1] if two else row_a
+        a_near = 0.0
+        a_far = 0.0
+        b_near = 0.0
+        b_far = 0.0
         for k in range(nr):
-            rail_term += row[k] * combined[k]
-        force = clip_load[i] + rail_term
-        clip_load[i] = force
+            a_near += row_a[k] * combined[k]
+            a_far += row_a[k] * mirrored[k]
+            b_near += row_b[k] * combined[k]
+            b_far += row_b[k] * mirrored[k]
+        fa = clip_load[i] + a_near
+        fa_mirror = clip_load[n_clips - 1 - i] + a_far
+        clip_load[i] = fa
+        clip_load[n_clips - 1 - i] = fa_mirror
+        if two:
+            fb = clip_load[i + 1] + b_near
+            fb_mirror = clip_load[n_clips - 2 - i] + b_far
+            clip_load[i + 1] = fb
+            clip_load[n_clips - 2 - i] = fb_mirror
+        else:
+            fb = 0.0
+            fb_mirror = 0.0
         for k in range(nr):
-            force_on[k] -= force * row[k]
+            force_on[k] -= row_a[k] * (fa + sign[k] * fa_mirror) + row_b[k] * (fb + sign[k] * fb_mirror)
+        i += 2
+    if n_clips % 2 == 1:  # the middle clip is its own mirror
+        row_a = d.clip_phi_half[n_pairs]
+        total = 0.0
+        for k in range(nr):
+            total += row_a[k] * combined[k]
+        fa = clip_load[n_pairs] + total
+        clip_load[n_pairs] = fa
+        for k in range(nr):
+            force_on[k] -= row_a[k] * fa
     for c in range(cps):
         for m in range(nsm):
             shape = d.clip_shape[c, m]

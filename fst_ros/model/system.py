@@ -73,6 +73,8 @@ class TrackModel:
         self.clip_phi = modes.rail_mode_shapes(self.clip_x, self.length, self.n_rail_modes).reshape(
             len(self.clip_x), self.n_rail_modes
         )
+        if not np.allclose(self.clip_x[::-1], self.length - self.clip_x, rtol=0, atol=1e-9):
+            raise ValueError("the clips must lie symmetrically about the rail's midpoint (the kernel pairs mirror clips)")
         self.vehicle_kind = VEHICLE_KINDS[vehicle.kind]
         self.wheel_offsets = np.asarray(vehicle.axle_offsets, dtype=float)
         self.n_wheels = len(self.wheel_offsets)
@@ -80,7 +82,7 @@ class TrackModel:
         self.n_track_dof = self.n_rail_modes + self.n_slabs * self.n_slab_modes
         self.n_dof = self.n_track_dof + dof_per_wheel * self.n_wheels
         #: Length of the kernel's scratch vector (see kernel.rhs) (generalised forces, combined modes, clip loads, ...).
-        self.n_scratch = 2 * self.n_track_dof + len(self.clip_x) + 2 * self.n_slabs + self.n_wheels
+        self.n_scratch = 2 * self.n_track_dof + len(self.clip_x) + 2 * self.n_slabs + self.n_rail_modes + self.n_wheels
         self.rail_slice = slice(0, self.n_rail_modes)
         self.slab_slice = slice(self.n_rail_modes, self.n_track_dof)
         self.vehicle_slice = slice(self.n_track_dof, self.n_dof)
@@ -150,7 +152,9 @@ class TrackModel:
             slab_omega2=np.ascontiguousarray(self.slab_omega2),
             slab_inv_mass=1.0 / c.track.slab.mass,
             n_slabs=int(self.n_slabs),
-            clip_phi=np.ascontiguousarray(self.clip_phi),
+            n_clips=len(self.clip_x),
+            clip_phi_half=np.ascontiguousarray(self.clip_phi[: (len(self.clip_x) + 1) // 2]),
+            rail_mode_sign=np.where(np.arange(self.n_rail_modes) % 2 == 0, 1.0, -1.0),
             clip_shape=np.ascontiguousarray(self.clip_shape[: self.clips_per_slab]),
             clip_stiffness=float(c.track.clip.stiffness),
             clip_damping=float(c.track.clip.damping),
