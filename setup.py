@@ -36,6 +36,8 @@ setup(
             "ros-jazzy-rcl-interfaces==2.0.3",
         ],
         "record": ["mcap>=1.6", "mcap-ros2-support>=0.5", "rerun-sdk==0.41.0", "rosbags>=0.10"],  # rosbags: numpy CDR decoding on replay
+        # Parameter studies: figures, and sweeps on a Dask cluster for users who outgrow one machine.
+        "study": ["matplotlib>=3.8", "dask>=2024.1", "distributed>=2024.1"],
         "dev": ["pytest>=8", "ruff>=0.5", "rosbags>=0.10"],
     },
     zip_safe=True,
@@ -49,6 +51,7 @@ setup(
             "sim_node = fst_ros.sim_node:main",
             "recorder_node = fst_ros.recorder_node:main",
             "fst-replay = fst_ros.replay:main",
+            "fst-study = fst_ros.study.cli:main",
         ],
     },
 )
