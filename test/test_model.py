@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fst_ros.model import analysis, response, simulate
-from fst_ros.model.config import load_config
+from fst_ros.model.config import ConfigError, load_config
 from fst_ros.model.solver import RK4Solver, StabilityError
 from fst_ros.model.system import TrackModel
 
@@ -195,3 +195,16 @@ def test_yaml_reads_exponents_without_a_dot_as_numbers(tmp_path):
     cfg = load_config(path)
     assert cfg.track.clip.stiffness == 25e6
     assert cfg.solver.dt == 4e-5
+
+
+def test_broken_config_files_are_refused_with_where(tmp_path):
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("track: [1\n")
+    with pytest.raises(ConfigError, match=r"broken.yaml.*not valid YAML at line 2"):
+        load_config(broken)
+    listing = tmp_path / "list.yaml"
+    listing.write_text("- a\n")
+    with pytest.raises(ConfigError, match="must be a YAML mapping"):
+        load_config(listing)
+    with pytest.raises(ConfigError, match="track.clip = 3: must be a mapping"):
+        load_config(overrides={"track.clip": 3})

@@ -228,7 +228,7 @@ def _check_field(key: str, value: Any, fld: dataclasses.Field) -> Any:
 
 def _from_dict(cls: type, data: Any, prefix: str) -> Any:
     if not isinstance(data, dict):
-        raise ConfigError(f"{prefix or 'config'} = {data!r}: must be a mapping of keys")
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'} = {data!r}: must be a mapping of keys")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
@@ -329,7 +329,10 @@ def load_config(
         try:
             doc = parse_yaml(text)
         except yaml.YAMLError as err:
-            raise ConfigError(f"config file {str(path)!r}: not valid YAML: {err}".replace("\n", " ")) from None
+            mark = getattr(err, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            problem = getattr(err, "problem", None) or str(err).replace("\n", " ")
+            raise ConfigError(f"config file {str(path)!r}: not valid YAML{where}: {problem}") from None
         if doc is not None and not isinstance(doc, dict):
             raise ConfigError(f"config file {str(path)!r}: must be a YAML mapping, got {type(doc).__name__}")
         _merge(data, doc or {})
