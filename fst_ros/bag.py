@@ -351,19 +351,10 @@ class BagReader:
         return sum(f.stat().st_size for f in self.files)
 
     def topics(self) -> dict[str, str]:
-        """Topic -> type of every channel in the readable part (a full pass over the file)."""
+        """Topic -> type of every channel: from the summary of an intact file, else a pass over the readable part."""
         found: dict[str, str] = {}
         for path in self.files:
-            schemas: dict[int, str] = {}
-            try:
-                with open(path, "rb") as stream:
-                    for record in StreamReader(stream, validate_crcs=True).records:
-                        if isinstance(record, Schema):
-                            schemas[record.id] = record.name
-                        elif isinstance(record, Channel):
-                            found[record.topic] = schemas.get(record.schema_id, "")
-            except _READ_ERRORS:
-                pass
+            found.update(_summary_topics(path) or _scanned_topics(path))
         return found
 
     def messages(self, topics: set[str] | None = None) -> Iterator[BagMessage]:
@@ -402,6 +393,34 @@ class BagReader:
                     return
             done += size
             self.bytes_read = done
+
+
+def _summary_topics(path: Path) -> dict[str, str] | None:
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as stream:
+            summary = make_reader(stream).get_summary()
+    except _READ_ERRORS:
+        return None
+    if summary is None:
+        return None
+    return {c.topic: summary.schemas[c.schema_id].name if c.schema_id in summary.schemas else "" for c in summary.channels.values()}
+
+
+def _scanned_topics(path: Path) -> dict[str, str]:
+    found: dict[str, str] = {}
+    schemas: dict[int, str] = {}
+    try:
+        with open(path, "rb") as stream:
+            for record in StreamReader(stream, validate_crcs=True).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    found[record.topic] = schemas.get(record.schema_id, "")
+    except _READ_ERRORS:
+        pass
+    return found
 
 
 def _mcap_files(path: Path) -> list[Path]:
