@@ -14,7 +14,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -70,6 +70,8 @@ class SimNode(Node):
             labels={key: name for name, key in ros_params.LIVE.items()}, on_fatal=self._on_fatal,
             **{name: self._value(name) for name in ros_params.RUN},
         )
+        # A periodic wake-up: the executor re-checks the context, so a shutdown signal is never lost.
+        self.create_timer(0.5, lambda: None)
         self._live.start()
 
     # ------------------------------------------------------------- parameters
@@ -201,21 +203,27 @@ def _get(config, dotted: str) -> float:
 
 def main(args=None) -> None:
     rclpy.init(args=args)
+    executor = SingleThreadedExecutor()  # right after init: a signal during start-up then ends spin cleanly
     sys.setswitchinterval(5e-4)  # the worker holds the GIL in compiled steps; hand it over quickly
     node = None
     code = 0
     try:
         node = SimNode()
-        rclpy.spin(node)
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ConfigError, InvalidParameterValueException) as err:
         print(f"sim_node: {err}", file=sys.stderr)
         code = 2
+    except Exception:
+        if rclpy.ok():
+            raise  # a real error; otherwise a shutdown raced the start-up
     finally:
         if node is not None:
             code = 1 if node.fatal else code
             node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown()
     sys.exit(code)
 
