@@ -50,6 +50,9 @@ class SimNode(Node):
             self.declare_parameter(name, _get(config, key), ros_params.descriptor(name))
         for name, meta in ros_params.RUN.items():
             self.declare_parameter(name, meta["default"], ros_params.descriptor(name))
+        # An integer from a params file or `-p kp:=100000000` is stored as the double it means.
+        self.set_parameters([Parameter(n, Parameter.Type.DOUBLE, float(self.get_parameter(n).value)) for n in ros_params.DOUBLES
+                             if self.get_parameter(n).type_ == Parameter.Type.INTEGER])
         config = config.replace(**{key: self._value(name) for name, key in ros_params.LIVE.items()})
         self.add_post_set_parameters_callback(self._apply)
 

@@ -39,8 +39,10 @@ TIMEOUT = 60.0  # first start compiles or loads the kernel and computes a 636x63
 class SimProcess:
     """sim_node in a subprocess; always ended by `stop` (SIGTERM, then SIGKILL)."""
 
-    def __init__(self, venv_bin: Path, env: dict, tmp_path: Path, *params: str):
+    def __init__(self, venv_bin: Path, env: dict, tmp_path: Path, params: tuple[str, ...], params_file: Path | None):
         args = [str(venv_bin / "sim_node"), "--ros-args"]
+        if params_file is not None:
+            args += ["--params-file", str(params_file)]
         for p in params:
             args += ["-p", p]
         self.stderr_path = tmp_path / "sim_node.stderr"
@@ -136,8 +138,8 @@ def sim(ros_env, venv_bin, tmp_path):
     started: list[SimProcess] = []
     probe = Probe()
 
-    def start(*params: str) -> Probe:
-        started.append(SimProcess(venv_bin, ros_env, tmp_path, *params))
+    def start(*params: str, params_file: Path | None = None) -> Probe:
+        started.append(SimProcess(venv_bin, ros_env, tmp_path, params, params_file))
         probe.spin_until(lambda: "clock" in probe.last and all(n in probe.last for n in STREAMS), what="the first messages")
         return probe
 
@@ -249,8 +251,20 @@ def test_live_kp_and_kb_changes_and_refusals(sim):
     assert diagnostic(probe)[2]["healthy"] == "true"
 
 
-def test_reset_and_pause(sim):
-    probe = sim("headway:=0.0")
+def test_startup_refuses_a_bad_preset_or_value(venv_bin, ros_env):
+    for param, words in (("preset:=nope", "preset = 'nope'"), ("kp:=-5.0", "kp")):
+        run = subprocess.run([str(venv_bin / "sim_node"), "--ros-args", "-p", param], env=ros_env,
+                             capture_output=True, text=True, timeout=60)
+        assert run.returncode == 2, run.stdout + run.stderr
+        assert words in run.stderr and "Traceback" not in run.stderr
+
+
+def test_params_file_reset_and_pause(sim, tmp_path):
+    params = tmp_path / "fst_sim.yaml"
+    params.write_text("fst_sim:\n  ros__parameters:\n    preset: paper_fst\n    headway: 0\n    kb: 8000000\n")
+    probe = sim(params_file=params)
+    assert probe.get_parameter("kb").double_value == 8e6, "an integer in the file becomes the double it means"
+    assert probe.get_parameter("headway").double_value == 0.0
     rear = lambda: probe.array("vehicle/state")[0]  # noqa: E731  (row of the rear wheel: x first)
     probe.spin_until(lambda: rear() > 5.0, 10.0, "the train to move")
 
