@@ -311,7 +311,10 @@ class BagMessage:
 
 @dataclass
 class ReadStop:
-    """Why and where reading stopped early (``None`` on :attr:`BagReader.stop` means a clean end)."""
+    """Why and where reading stopped early (``None`` on :attr:`BagReader.stop` means a clean end).
+
+    ``offset`` is the end of the last record (a whole chunk, usually) that could be read.
+    """
 
     file: Path
     offset: int
@@ -369,10 +372,12 @@ class BagReader:
             channels: dict[int, Channel] = {}
             last_time: int | None = None
             size = path.stat().st_size
+            good = 0  # end of the last record read whole
             with open(path, "rb") as stream:
                 try:
                     for record in StreamReader(stream, validate_crcs=True).records:
-                        self.bytes_read = done + stream.tell()
+                        good = stream.tell()
+                        self.bytes_read = done + good
                         if isinstance(record, Schema):
                             schemas[record.id] = record
                             if record.encoding == SchemaEncoding.ROS2 and record.name not in store.fielddefs:
@@ -389,7 +394,7 @@ class BagReader:
                             yield BagMessage(channel.topic, msgtype, record.log_time, record.publish_time, msg)
                 except _READ_ERRORS as err:
                     reason = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
-                    self.stop = ReadStop(path, stream.tell(), size, reason, last_time)
+                    self.stop = ReadStop(path, good, size, reason, last_time)
                     return
             done += size
             self.bytes_read = done

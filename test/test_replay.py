@@ -1,0 +1,116 @@
+"""fst-replay on the shipped sample bag, on copies cut at random bytes, and on a bag without our topics.
+
+No DDS here. The reference values come from independent readers: rosbags' AnyReader for the intact
+bag, the intact file's own MCAP chunk index for what a cut leaves readable, rerun's chunk reader
+and `rerun rrd verify` for the produced recordings.
+"""
+
+from __future__ import annotations
+
+import random
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rosbags")
+pytest.importorskip("rerun")
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE = ROOT / "bags" / "paper_fst_22ms"
+SAMPLE_MCAP = SAMPLE / "paper_fst_22ms_0.mcap"
+RAIL = "/fst_sim/rail/deflection"
+TIMEOUT = 120
+
+
+def replay(venv_bin: Path, *args) -> subprocess.CompletedProcess:
+    return subprocess.run([venv_bin / "fst-replay", *map(str, args), "--no-progress"], capture_output=True, text=True, timeout=TIMEOUT)
+
+
+def verify(venv_bin: Path, rrd: Path) -> None:
+    out = subprocess.run([venv_bin / "rerun", "rrd", "verify", rrd], capture_output=True, text=True, timeout=TIMEOUT)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def series_times(rrd: Path, entity: str = "/series/midpoint/rail") -> list[int]:
+    from rerun.chunk import RrdReader
+
+    times: list[int] = []
+    for chunk in RrdReader(str(rrd)).stream():
+        if chunk.entity_path == entity and not chunk.is_static:
+            times += chunk.to_record_batch().column("sim_time").cast("int64").to_pylist()
+    return sorted(times)
+
+
+def rows(rrd: Path) -> dict[str, int]:
+    from rerun.chunk import RrdReader
+
+    out: dict[str, int] = {}
+    for chunk in RrdReader(str(rrd)).stream():
+        if not chunk.is_static and "sim_time" in chunk.timeline_names:
+            out[chunk.entity_path] = out.get(chunk.entity_path, 0) + chunk.num_rows
+    return out
+
+
+def rail_times_in_bag() -> list[int]:
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([SAMPLE]) as reader:
+        conns = [c for c in reader.connections if c.topic == RAIL]
+        return sorted(t for _, t, _ in reader.messages(connections=conns))
+
+
+def test_sample_bag_replays_into_the_shipped_views(venv_bin, tmp_path):
+    out_dir = tmp_path / "replay.rrd"
+    result = replay(venv_bin, SAMPLE, "--rrd", out_dir)
+    assert result.returncode == 0, result.stderr
+    verify(venv_bin, out_dir)
+    # Every rail message became one midpoint sample, at its simulation time.
+    assert series_times(out_dir) == rail_times_in_bag()
+    # The shipped live recording has the same entities and frames as its replay.
+    assert rows(out_dir) == rows(SAMPLE.with_name(SAMPLE.name + ".rrd"))
+    # A bare .mcap replays the same, by default into FILE.rrd beside it.
+    bare = tmp_path / "bare.mcap"
+    shutil.copy(SAMPLE_MCAP, bare)
+    assert replay(venv_bin, bare).returncode == 0
+    assert rows(tmp_path / "bare.rrd") == rows(out_dir)
+
+
+def test_cut_bag_replays_its_readable_part_and_reports_the_cut(venv_bin, tmp_path):
+    from mcap.reader import make_reader
+
+    with open(SAMPLE_MCAP, "rb") as stream:
+        chunks = make_reader(stream).get_summary().chunk_indexes
+    data = SAMPLE_MCAP.read_bytes()
+    first_end = chunks[0].chunk_start_offset + chunks[0].chunk_length
+    all_rail = rail_times_in_bag()
+    rng = random.Random(20240601)
+    for cut in sorted(rng.randrange(first_end + 1, len(data)) for _ in range(3)):
+        cut_file = tmp_path / f"cut_{cut}.mcap"
+        cut_file.write_bytes(data[:cut])
+        rrd = tmp_path / f"cut_{cut}.rrd"
+        result = replay(venv_bin, cut_file, "--rrd", rrd)
+        assert result.returncode == 3, result.stdout + result.stderr
+        assert "stopped at byte" in result.stderr and f"of {cut}" in result.stderr
+        verify(venv_bin, rrd)
+        # Every chunk wholly before the cut was replayed; the rail samples are a prefix of the bag's.
+        complete = [c for c in chunks if c.chunk_start_offset + c.chunk_length <= cut]
+        replayed = series_times(rrd)
+        assert replayed == all_rail[: len(replayed)]
+        assert replayed and replayed[-1] >= max(c.message_end_time for c in complete) - 50_000_000  # one 20 Hz tick
+
+
+def test_bag_without_our_topics_names_the_topics_it_has(venv_bin, tmp_path):
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    from fst_ros.bag import BagWriter
+
+    with BagWriter(tmp_path / "chatter") as bag:
+        bag.add_topic("/chatter", "std_msgs/msg/String")
+        bag.write("/chatter", serialize_message(String(data="hello")), 1, 1)
+    result = replay(venv_bin, tmp_path / "chatter", "--rrd", tmp_path / "chatter.rrd")
+    assert result.returncode == 2
+    assert "/chatter [std_msgs/msg/String]" in result.stderr
+    assert replay(venv_bin, tmp_path / "missing").returncode == 2
