@@ -140,7 +140,7 @@ def sim(ros_env, venv_bin, tmp_path):
 
     def start(*params: str, params_file: Path | None = None) -> Probe:
         started.append(SimProcess(venv_bin, ros_env, tmp_path, params, params_file))
-        probe.spin_until(lambda: "clock" in probe.last and all(n in probe.last for n in STREAMS), what="the first messages")
+        probe.spin_until(lambda: all(n in probe.last for n in (*STREAMS, "clock", "diagnostics")), what="the first messages")
         return probe
 
     yield start
