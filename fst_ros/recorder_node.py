@@ -39,7 +39,7 @@ from .bag import BagWriter, qos_dict
 
 CLOCK_TOPIC = "/clock"
 EXTRA_TOPICS = (CLOCK_TOPIC, "/diagnostics")
-DISCOVERY_PERIOD = 0.5  # s between graph polls
+DISCOVERY_PERIOD = 0.2  # s between graph polls (a topic found late misses its first messages)
 HOLD_TIMEOUT = 0.5  # s a message waits for the /clock after it before it is stamped with the latest one
 NO_CLOCK_TIMEOUT = 10.0  # s messages wait for a first /clock (layouts come before it) before taking their receive time
 SUBSCRIPTION_DEPTH = 200  # reader history: absorbs the writer thread's pauses (chunk compression)

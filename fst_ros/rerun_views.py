@@ -51,6 +51,7 @@ ZERO_ENTITY = {"deflection": "track/deflection/zero", "force": "track/force/zero
 _COLOURS = {"rail": (31, 119, 180), "slab": (255, 127, 14), "clip": (44, 160, 44), "bearing": (214, 39, 40)}
 _WHEEL_COLOURS = [(148, 103, 189), (140, 86, 75), (227, 119, 194), (23, 190, 207)]
 _GREY = (150, 150, 150)
+_DRAW_ORDER = {"slab": 10.0, "bearing": 10.0, "rail": 20.0, "clip": 20.0}  # rail over slab: they nearly coincide
 _log = logging.getLogger(__name__)
 
 
@@ -145,14 +146,14 @@ def log_baselines(rec: rr.RecordingStream, x_min: float, x_max: float) -> None:
 def log_profile(rec: rr.RecordingStream, kind: str, t_s: float, x: np.ndarray, y_display: np.ndarray) -> None:
     """One frame of a profile along x; ``y_display`` already scaled (non-finite samples break the strip)."""
     rec.set_time(TIMELINE, duration=t_s)
-    rec.log(PROFILE_ENTITY[kind], rr.LineStrips2D(_strips(x, y_display), colors=[_COLOURS[kind]], radii=[0.08]))
+    rec.log(PROFILE_ENTITY[kind], rr.LineStrips2D(_strips(x, y_display), colors=[_COLOURS[kind]], radii=[0.08], draw_order=_DRAW_ORDER[kind]))
 
 
 def log_wheels(rec: rr.RecordingStream, t_s: float, x: np.ndarray, y_display: np.ndarray) -> None:
     """Wheel positions on the deflection view (at the wheels' own displacement, scaled)."""
     rec.set_time(TIMELINE, duration=t_s)
     points = np.column_stack([x, y_display]).astype(np.float32)
-    rec.log(WHEELS_ENTITY, rr.Points2D(points, radii=[0.6], colors=[_WHEEL_COLOURS[i % 4] for i in range(len(x))]))
+    rec.log(WHEELS_ENTITY, rr.Points2D(points, radii=[0.6], colors=[_WHEEL_COLOURS[i % 4] for i in range(len(x))], draw_order=30.0))
 
 
 def log_series(rec: rr.RecordingStream, entity: str, t_s: np.ndarray, values: np.ndarray) -> None:
@@ -265,7 +266,7 @@ class TrackViews:
     def _set_layout(self, kind: str, x: np.ndarray) -> None:
         profile = self.profiles[kind]
         profile.x = x
-        if not self._baselines and x.size:
+        if not self._baselines and x.size and kind == "rail":
             log_baselines(self.rec, float(x.min()), float(x.max()))
             self._baselines = True
         pending, profile.pending = profile.pending, []
