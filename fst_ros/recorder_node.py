@@ -7,9 +7,9 @@ Topics: every topic under ``--namespace`` plus ``/clock`` and ``/diagnostics``, 
 graph (a topic that appears later is added then), each subscribed with its publishers' QoS
 (reliable / transient local when they all offer it) and raw, so the bag holds the bytes as sent.
 
-Time: a message's log time is the simulation time of the ``/clock`` published nearest to it
-(by the publisher's source timestamp; ``fst_sim`` publishes ``/clock`` right after each set of
-profiles), so profiles and the clock of one tick share a time stamp. The receive time (wall
+Time: a message's log time is the simulation time of the first ``/clock`` published at or after
+it (by the publishers' source timestamps): ``fst_sim`` publishes each step's profiles and then its
+``/clock``, so profiles and the clock of one step share a time stamp. The receive time (wall
 clock) is kept as the MCAP publish time. Without any ``/clock`` the receive time is the log time.
 
 Threads: the executor's callbacks only queue (topic, bytes, source time, receive time); one
@@ -178,22 +178,22 @@ class RecordingSink:
             self._write(held.topic, held.data, self._sim_time_of(held), held.receive_ns)
 
     def _sim_time_of(self, held: _Held) -> int:
-        """Simulation time of the /clock published nearest to the message (receive time if none yet).
+        """Simulation time of the first /clock published at or after the message (receive time if none yet).
 
-        A message newer than every /clock (released by timeout, or at shutdown) is placed on the
-        clock's grid by extrapolating the last two clocks, not stamped with the last one.
+        fst_sim publishes a step's profiles and then its /clock, so that clock closes the message's
+        step. A message newer than every /clock (released by timeout, or at shutdown) is put on the
+        clock's grid, one or more steps after the last clock, by the last two clocks' spacing.
         """
         if not self._clocks:
             return held.receive_ns
         sources = [s for s, _ in self._clocks]
         i = bisect.bisect_left(sources, held.source_ns)
-        if i == len(sources) and len(sources) >= 2:
-            (s0, t0), (s1, t1) = self._clocks[-2], self._clocks[-1]
-            if s1 > s0 and held.source_ns - s1 > (s1 - s0) / 2:
-                return t1 + round((held.source_ns - s1) / (s1 - s0)) * (t1 - t0)
-        candidates = [j for j in (i - 1, i) if 0 <= j < len(sources)]
-        best = min(candidates, key=lambda j: abs(sources[j] - held.source_ns))
-        return self._clocks[best][1]
+        if i < len(sources):
+            return self._clocks[i][1]
+        (s0, t0), (s1, t1) = self._clocks[-2] if len(self._clocks) >= 2 else self._clocks[-1], self._clocks[-1]
+        if s1 <= s0:
+            return t1
+        return t1 + max(1, round((held.source_ns - s1) / (s1 - s0))) * (t1 - t0)
 
     def _write(self, topic: str, data: bytes, log_ns: int, receive_ns: int) -> None:
         self.bag.write(topic, data, log_ns, receive_ns)

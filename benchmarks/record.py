@@ -1,0 +1,154 @@
+"""Benchmark: recorder_node at a high publish rate, and fst-replay speed.
+
+    .venv/bin/python benchmarks/record.py [--rate 200] [--seconds 10] [--domain 85] [--no-rrd]
+
+Starts sim_node (all topics at ``--rate`` Hz) and recorder_node as separate processes, plus a
+reference subscriber here, records ``--seconds`` of wall time, stops the recorder with SIGINT and
+reports, from the bag read back with rosbags:
+
+- loss: simulator ticks (the reference subscriber's /clock values inside the bag's time span) with
+  no message in the bag, per topic; "zero loss" means every published message is in the bag;
+- messages per second written, the recorder's CPU share (user + system time over wall time, of one
+  core), and the bag size per simulated minute;
+- replay speed: simulated seconds converted to .rrd per wall second by ``fst_ros.replay.replay``.
+
+Environment: loopback discovery only, its own ROS_DOMAIN_ID, logs in a temporary folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+BIN = Path(sys.executable).parent
+NS = "/fst_sim"
+PROFILES = ("rail/deflection", "slab/deflection", "clip/force", "bearing/force", "wheel/contact_force", "vehicle/state")
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def wait(condition, what: str, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--rate", type=float, default=200.0)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--domain", default="85")
+    parser.add_argument("--no-rrd", action="store_true")
+    args = parser.parse_args()
+
+    tmp = Path(tempfile.mkdtemp(prefix="fst_record_bench_"))
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=args.domain, ROS_LOG_DIR=str(tmp / "ros_log"))
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR")})
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    rclpy.init()
+    node = rclpy.create_node("record_bench_listener")
+    clocks: list[int] = []
+    node.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec),
+                             QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+
+    bag, rrd = tmp / "bench", tmp / "bench.rrd"
+    procs: list[subprocess.Popen] = []
+    try:
+        sim = subprocess.Popen([BIN / "sim_node", "--ros-args", "-p", f"publish_rate:={args.rate}"], env=env,
+                               stdout=open(tmp / "sim.log", "wb"), stderr=subprocess.STDOUT)
+        procs.append(sim)
+        wait(lambda: len(clocks) > 0, "sim_node's first /clock")
+        rec_args = [BIN / "recorder_node", "-o", bag] + (["--no-rrd"] if args.no_rrd else ["--rrd", rrd])
+        rec = subprocess.Popen(rec_args, env=env, stdout=open(tmp / "rec.log", "wb"), stderr=subprocess.STDOUT)
+        procs.append(rec)
+        wait(lambda: all(node.count_subscribers(f"{NS}/{t}") >= 1 for t in PROFILES) and node.count_subscribers("/clock") >= 2,
+             "recorder subscriptions")
+        cpu0, wall0, n0, epoch0 = cpu_seconds(rec.pid), time.monotonic(), len(clocks), time.time_ns()
+        time.sleep(args.seconds)  # the measured interval itself (a benchmark, not a test)
+        cpu1, wall1, n1, epoch1 = cpu_seconds(rec.pid), time.monotonic(), len(clocks), time.time_ns()
+        rec.send_signal(signal.SIGINT)
+        rec.wait(timeout=60)
+    finally:
+        for proc in reversed(procs):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+    from rosbags.highlevel import AnyReader
+
+    times: dict[str, list[int]] = {}
+    with AnyReader([bag]) as reader:
+        for conn, timestamp, _ in reader.messages():
+            times.setdefault(conn.topic, []).append(timestamp)
+    bag_clocks = set(times.get("/clock", []))
+    lo, hi = min(bag_clocks), max(bag_clocks)
+    # Ticks the reference subscriber saw inside the bag's span (a topic's first match may lag by a few ticks).
+    loss = {}
+    for topic in ["/clock"] + [f"{NS}/{t}" for t in PROFILES]:
+        have = set(times.get(topic, []))
+        start = min(have) if have else hi
+        reference = [c for c in clocks if max(lo, start) <= c <= hi]
+        loss[topic] = sum(c not in have for c in reference)
+    sim_span = (hi - lo) * 1e-9
+    wall = wall1 - wall0
+    total_messages = sum(len(v) for v in times.values())
+    size = sum(f.stat().st_size for f in bag.iterdir())
+    from mcap.reader import make_reader
+
+    with open(bag / f"{bag.name}_0.mcap", "rb") as stream:  # publish time = the recorder's receive time
+        in_window = sum(epoch0 <= m.publish_time <= epoch1 for _, _, m in make_reader(stream).iter_messages())
+
+    from fst_ros.replay import replay
+
+    tic = time.perf_counter()
+    result = replay(bag, tmp / "replayed.rrd")
+    replay_wall = time.perf_counter() - tic
+
+    report = {
+        "publish_rate_hz": args.rate,
+        "achieved_tick_rate_hz": (n1 - n0) / wall,
+        "recorded_sim_seconds": sim_span,
+        "messages_in_bag": total_messages,
+        "messages_per_second": in_window / wall,
+        "lost_messages_per_topic": loss,
+        "zero_loss": all(v == 0 for v in loss.values()),
+        "recorder_cpu_share_of_one_core": (cpu1 - cpu0) / wall,
+        "rrd": not args.no_rrd,
+        "bag_bytes": size,
+        "bag_mb_per_simulated_minute": size / sim_span * 60 / 1e6 if sim_span else 0.0,
+        "replay_wall_s": replay_wall,
+        "replay_speed_sim_s_per_wall_s": result.sim_seconds / replay_wall,
+    }
+    print(json.dumps(report, indent=2))
+    return 0 if report["zero_loss"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
