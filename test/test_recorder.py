@@ -164,10 +164,8 @@ def contiguous_in(needle: list[np.ndarray], haystack: list[np.ndarray]) -> bool:
 
 def test_live_bag_has_documented_topics_and_the_values_received(ros_env, venv_bin, tmp_path):
     with live_recording(ros_env, venv_bin, tmp_path) as (listener, rec, bag, rrd):
-        tic = time.monotonic()
         record_for(listener, 2.0)
         code = stop(rec, signal.SIGINT)
-        wall = time.monotonic() - tic
     log = (tmp_path / "rec.log").read_text()
     assert code == 0, log
     assert "Traceback" not in log
@@ -179,8 +177,11 @@ def test_live_bag_has_documented_topics_and_the_values_received(ros_env, venv_bi
 
     clocks = [m.clock.sec * 10**9 + m.clock.nanosec for _, m in messages["/clock"]]
     # sim_node publishes one set of profiles and one /clock per tick, at publish_rate of wall time.
-    # (Between subscription and the SIGINT, at least 2 s of ticks passed; the bag may miss a few at each end.)
-    assert 2.0 * PUBLISH_RATE - 3 <= len(clocks) <= wall * PUBLISH_RATE + 3
+    # At least the 2 s of ticks the test waited for, and exactly the ticks the test's subscriber saw
+    # in that span: a contiguous run of its /clock values, none missing, none extra.
+    assert len(clocks) >= 2.0 * PUBLISH_RATE - 3
+    first = listener.clock_ns.index(clocks[0])
+    assert listener.clock_ns[first : first + len(clocks)] == clocks
     for topic in ("rail/deflection", "slab/deflection", "clip/force", "bearing/force", "wheel/contact_force", "vehicle/state"):
         times = [t for t, _ in messages[f"{NS}/{topic}"]]
         assert len(times) >= len(clocks) - 10, topic  # subscriptions match a few ticks apart at the start
