@@ -26,9 +26,12 @@ from fst_ros.model.config import ModelConfig, load_config
 CACHE_SCHEMA = "fst-study-cache-1"
 DEFAULT_CACHE = ".fst_cache"
 
-# Reduced model for CI and quick looks: 24 slabs (31.2 m) with the full model's mode
-# density (70 sine modes per 104 m, i.e. the same shortest wavelength).
-REDUCED = {"track.n_slabs": 24, "track.rail.modes": 21}
+# Reduced model for CI and quick looks: 36 slabs (46.8 m) with the full model's mode
+# density (70 sine modes per 104 m, i.e. the same shortest wavelength).  Shorter than
+# 2 x 20 m (the axle set's length) and no bogie passes the midpoint: the rear bogie
+# reaches it only when the front wheel is at l/2 + 20 m, and the front bogie starts beyond it.
+REDUCED = {"track.n_slabs": 36, "track.rail.modes": 32}
+MIN_SLABS = 32  # 41.6 m: both bogies pass the midpoint
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="study", required=True)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--out", default="study", help="output directory for CSV and PNG files (default: study)")
-    common.add_argument("--reduced", action="store_true", help="a reduced model (24 slabs, 21 rail modes) and fewer speeds, as in CI")
+    common.add_argument("--reduced", action="store_true", help="a reduced model (36 slabs, 32 rail modes) and fewer speeds, as in CI")
     common.add_argument("--workers", type=int, default=None, help="local worker processes (default: cores, at most 2)")
     common.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://HOST:PORT) instead of local processes")
     common.add_argument("--cache", default=DEFAULT_CACHE, help=f"result cache directory (default: {DEFAULT_CACHE})")

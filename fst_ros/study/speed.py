@@ -78,8 +78,10 @@ def speed_sweep(opts: StudyOptions, param: str, values: list, speeds: list[float
         rows.append(row)
     result.files.append(write_csv(opts.out / f"speed_sweep_{name}.csv", rows))
     result.numbers["rows"] = rows
-    result.numbers["peaks"] = {str(value): local_maxima([r for r in rows if r["value"] == value and not r["error"]])
-                               for value in values}
+    result.numbers["peaks"] = {
+        str(value): {key: local_maxima([r for r in rows if r["value"] == value and not r["error"]], key)
+                     for key in ("impact_factor", "contact_force_increase_rate_pct")}
+        for value in values}
     result.numbers.update(computed=report.computed, cached=report.cached, failed=report.failed, wall_time_s=report.wall_time_s)
     good = [r for r in rows if not r["error"]]
     if good:

@@ -164,7 +164,7 @@ def _run_dask(pending: list[tuple[CaseResult, dict]], address: str, bar) -> None
     from distributed import Client
     from distributed import as_completed as dask_completed
 
-    with Client(address, set_as_default=False) as client:
+    with Client(address) as client:
         futures = {}
         for result, config_dict in pending:
             future = client.submit(run_case, config_dict, result.case.snapshots, pure=False, key=f"fst-case-{result.key}")

@@ -8,7 +8,7 @@ from fst_ros.model import analysis
 from fst_ros.model.system import TrackModel
 
 from . import plotting, signals
-from .cases import REDUCED, Case
+from .cases import MIN_SLABS, REDUCED, Case
 from .common import StudyOptions, StudyResult, failures, write_csv
 
 MODE_DENSITY = 70 / 80  # rail modes per slab in the paper's model (70 modes on 104 m)
@@ -42,9 +42,9 @@ def convergence(opts: StudyOptions) -> StudyResult:
     """Midpoint responses against model length (rail modes scaled to keep the mode density), rail modes, slab modes."""
     result = StudyResult("convergence")
     if opts.reduced:
-        lengths, rail_modes, slab_modes, base_slabs = [16, 20, 24], [7, 14, 21, 28], [1, 2, 3], REDUCED["track.n_slabs"]
-    else:
-        lengths, rail_modes, slab_modes, base_slabs = [20, 40, 60, 80, 100], [10, 20, 30, 50, 70, 90, 110], [1, 2, 3, 4, 5], 80
+        lengths, rail_modes, slab_modes, base_slabs = [MIN_SLABS, 36, 40], [8, 16, 32, 40], [1, 2, 3], REDUCED["track.n_slabs"]
+    else:  # from MIN_SLABS (41.6 m): on a shorter model no bogie passes the midpoint
+        lengths, rail_modes, slab_modes, base_slabs = [MIN_SLABS, 40, 60, 80, 100], [10, 20, 30, 50, 70, 90, 110], [1, 2, 3, 4, 5], 80
     base_modes = round(MODE_DENSITY * base_slabs)
     studies = {
         "length": ("track.n_slabs", lengths, lambda n: {"track.n_slabs": n, "track.rail.modes": round(MODE_DENSITY * n)}),
