@@ -7,7 +7,8 @@ pause, run settings) arrives as a command and is applied by the worker at the
 next step boundary, so the callers (ROS callbacks) never wait for the integrator.
 
 Stability of a changed model: the exact RK4 limit (a 636x636 eigenproblem, ~1 s)
-is computed in a background thread.  Until it is known the step runs against a
+is computed in a helper process (a thread would hold the GIL in its Python parts and
+delay the stepping and the publishing).  Until it is known the step runs against a
 conservative estimate (:func:`limit_factor`), sub-stepping if that estimate asks for
 it; once known, the step is re-checked and sub-stepped if the configured ``dt`` is
 above it.
@@ -15,8 +16,11 @@ above it.
 
 from __future__ import annotations
 
+import json
 import math
 import queue
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -25,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .model import analysis
-from .model.config import ModelConfig
+from .model.config import ModelConfig, config_from_dict
 from .model.solver import RK4Solver, check_step
 from .model.system import TrackModel
 
@@ -39,6 +43,8 @@ CHUNK_SECONDS = 1e-3
 #: Lag behind real time (s of wall time) beyond which the loop stops trying to catch up.
 MAX_LAG = 0.25
 STATUS_PERIOD = 1.0
+#: Quiet time after a change before the exact stability analysis starts (a burst of changes needs one).
+LIMIT_DEBOUNCE = 0.5
 
 
 def _get(cfg: ModelConfig, dotted: str) -> float:
@@ -64,6 +70,59 @@ def limit_factor(old: ModelConfig, new: ModelConfig) -> float:
         if after > before:
             factor = max(factor, after / before if before > 0 else math.inf)
     return factor
+
+
+class StabilityHelper:
+    """Exact RK4 limits computed in a child process (``python -m fst_ros.live``).
+
+    A process, not a thread: the analysis' Python parts would hold the GIL against the
+    stepping and the publishing.  The child has a session of its own (a Ctrl-C in the
+    terminal is the node's to handle) and ends when its stdin closes.
+    """
+
+    def __init__(self):
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "fst_ros.live"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+            start_new_session=True,
+        )
+        self._lock = threading.Lock()
+
+    def limit(self, config: ModelConfig) -> float:
+        """The limit (s) of ``config``; blocks for the analysis (~1 s)."""
+        with self._lock:
+            self._proc.stdin.write(json.dumps(config.to_dict()) + "\n")
+            self._proc.stdin.flush()
+            line = self._proc.stdout.readline()
+        if not line:
+            raise RuntimeError("the stability helper process ended")
+        reply = json.loads(line)
+        if "error" in reply:
+            raise ValueError(reply["error"])
+        return float(reply["limit"])
+
+    def close(self) -> None:
+        self._proc.terminate()
+        try:
+            self._proc.wait(5)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        for stream in (self._proc.stdin, self._proc.stdout):
+            try:
+                stream.close()
+            except OSError:
+                pass  # the child is gone; a broken pipe on close does not matter
+
+
+def _helper_main() -> None:
+    """Child side of :class:`StabilityHelper`: one JSON config per line in, one JSON limit per line out."""
+    for line in sys.stdin:
+        try:
+            reply = {"limit": analysis.stability_limit(TrackModel(config_from_dict(json.loads(line))))}
+        except Exception as err:  # a reason for the parent's log, never a dead helper
+            reply = {"error": f"{type(err).__name__}: {err}"}
+        sys.stdout.write(json.dumps(reply) + "\n")
+        sys.stdout.flush()
 
 
 def substeps_for(dt: float, limit: float, safety: float = 1.0) -> int:
@@ -150,6 +209,7 @@ class LiveSimulation:
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="fst_sim_worker", daemon=True)
+        self._helper: StabilityHelper | None = None
         self._limit_thread: threading.Thread | None = None
         self._limit_result: tuple[int, float] | None = None
         self.state = "starting"
@@ -167,6 +227,8 @@ class LiveSimulation:
         self._wake.set()
         if self._thread.is_alive():
             self._thread.join(timeout)
+        if self._helper is not None:
+            self._helper.close()
 
     def change(self, dotted: dict[str, float]) -> None:
         """Change model values (config keys) at the next step boundary."""
@@ -196,6 +258,7 @@ class LiveSimulation:
 
     # ------------------------------------------------------------ worker side
     _dt: float | None = None
+    _changed_at = 0.0
     _achieved = math.nan
 
     def _run(self) -> None:
@@ -207,6 +270,8 @@ class LiveSimulation:
             self._emit_status()
             if self._on_fatal:
                 self._on_fatal(self.message)
+            return
+        if self._stop.is_set():
             return
         try:
             self._loop()
@@ -231,7 +296,7 @@ class LiveSimulation:
             dt = float(solver_cfg.dt)
         check_step(dt, limit, solver_cfg.allow_unstable)
         self._dt, self._model, self.known = dt, model, (self._config, limit)
-        self._generation = 0
+        self._generation = self._submitted = 0
         self._substeps = 1
         self._solver = RK4Solver(model, analysis.initial_state(model), dt, limit, model.config.vehicle.start_position,
                                  allow_unstable=solver_cfg.allow_unstable)
@@ -239,6 +304,8 @@ class LiveSimulation:
         self._solver = RK4Solver(model, analysis.initial_state(model), dt, limit, model.config.vehicle.start_position,
                                  allow_unstable=solver_cfg.allow_unstable)
         self._limit_exact = True
+        if self._stop.is_set():
+            return
         self._headway_end: float | None = None
         self._paused = False
         self._chunk = 25
@@ -248,6 +315,7 @@ class LiveSimulation:
     def _anchor(self) -> None:
         self._anchor_wall, self._anchor_sim = time.monotonic(), self._solver.t
         self._next_publish = self._solver.t
+        self._next_publish_wall = self._anchor_wall
         self._window = (self._anchor_wall, self._solver.t)
         self._busy, self._steps = 0.0, 0
 
@@ -265,10 +333,13 @@ class LiveSimulation:
                 self._wait(min(0.1, next_status - now))
                 continue
             period = self.real_time_factor / self.publish_rate
-            if solver.t >= self._next_publish - 1e-9 * period:
-                self._emit("period")
-                self._next_publish = max(self._next_publish + period, solver.t + 1e-3 * period)
             lead = solver.t - (self._anchor_sim + (now - self._anchor_wall) * self.real_time_factor)
+            # On pace, publish on a grid of simulated time; behind it, keep publish_rate in wall time.
+            on_grid = solver.t >= self._next_publish - 1e-9 * period
+            if on_grid or (lead <= 0 and now >= self._next_publish_wall):
+                self._emit("period")
+                self._next_publish = max(self._next_publish + period, solver.t + 1e-3 * period) if on_grid else solver.t + period
+                self._next_publish_wall = now + 1.0 / self.publish_rate
             if lead > 0:
                 self._wait(min(lead / self.real_time_factor, next_status - now))
                 continue
@@ -366,6 +437,7 @@ class LiveSimulation:
         substeps = substeps_for(self._dt, estimate, ESTIMATE_SAFETY)
         solver.set_model(model, estimate, self._dt / substeps)
         self._model, self._substeps, self._limit_exact = model, substeps, False
+        self._changed_at = time.monotonic()
         self._generation += 1
         text = ", ".join(f"{self._labels.get(k, k)} {_get(old, k):g} -> {_get(new, k):g}" for k in changes)
         self._log.info(f"changed at t = {solver.t:.6f} s: {text}; RK4 limit >= {estimate * 1e6:.4g} us (estimate), "
@@ -380,20 +452,29 @@ class LiveSimulation:
             self.known = (self._model.config, limit)
             self._limit_exact = True
             substeps = substeps_for(self._dt, limit)
+            self._log.info(f"exact RK4 limit of the changed model: {limit * 1e6:.4g} us")
             if substeps > 1:
                 self._log.warning(f"dt = {self._dt * 1e6:.4g} us is above the exact RK4 limit {limit * 1e6:.4g} us "
                                   f"of the changed model: {substeps} substeps per step")
             self._substeps = substeps
             self._solver.set_model(self._model, limit, self._dt / substeps)
         busy = self._limit_thread is not None and self._limit_thread.is_alive()
-        if not self._limit_exact and not busy:
-            self._limit_thread = threading.Thread(
-                target=self._compute_limit, args=(self._model, self._generation), name="fst_sim_stability", daemon=True
-            )
+        settled = time.monotonic() - self._changed_at >= LIMIT_DEBOUNCE
+        if not self._limit_exact and not busy and settled and self._submitted != self._generation and not self._stop.is_set():
+            generation = self._submitted = self._generation
+            if self._helper is None:  # started at the first change: a run without changes starts no process
+                self._helper = StabilityHelper()
+            self._limit_thread = threading.Thread(target=self._compute_limit, args=(self._model.config, generation),
+                                                  name="fst_sim_stability", daemon=True)
             self._limit_thread.start()
 
-    def _compute_limit(self, model: TrackModel, generation: int) -> None:
-        self._limit_result = (generation, analysis.stability_limit(model))
+    def _compute_limit(self, config: ModelConfig, generation: int) -> None:
+        try:
+            self._limit_result = (generation, self._helper.limit(config))
+        except Exception as err:
+            if not self._stop.is_set():
+                self._log.warning(f"stability analysis failed ({err}); the conservative estimate stays")
+            return
         self._wake.set()
 
     def _reset(self) -> None:
@@ -433,3 +514,7 @@ class LiveSimulation:
             limit_exact=getattr(self, "_limit_exact", False), passages=self.passages,
             chattering=bool(solver.chattering) if solver is not None else False,
         ))
+
+
+if __name__ == "__main__":
+    _helper_main()

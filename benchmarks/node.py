@@ -1,0 +1,169 @@
+"""sim_node speed: real-time factor while publishing, against offline, and the parameter round trip.
+
+    .venv/bin/python benchmarks/node.py [--seconds 8] [--sets 20]
+
+paper_fst at dt = 40 us.  (1) The offline factor: RK4Solver.advance in this process.
+(2) sim_node asked for a factor it cannot reach (runs flat out) publishing every topic at
+50 Hz and at 200 Hz (wall clock) to a subscriber of all of them: the achieved factor from
+/clock, and the overhead 1 - achieved / offline.  (3) sim_node at factor 1: the time from a
+`set_parameters` call on kp (alternately 1e8 and 2e8 N/m) to the first ~/clip/force message
+showing it (the clip force jumps with Kp at the step boundary).  Targets: overhead < 10 % at
+50 Hz, round trip < 20 ms.  The two cores of the machine are shared: run it on a quiet machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+VENV_BIN = Path(sys.executable).parent
+TOPICS = ("rail/deflection", "slab/deflection", "clip/force", "bearing/force", "wheel/contact_force", "vehicle/state")
+
+
+def offline_factor(seconds: float) -> float:
+    from fst_ros.model import analysis
+    from fst_ros.model.config import load_config
+    from fst_ros.model.solver import RK4Solver
+    from fst_ros.model.system import TrackModel
+
+    model = TrackModel(load_config(preset="paper_fst"))
+    solver = RK4Solver(model, analysis.initial_state(model), 4e-5, 8.45e-5, 0.0)
+    solver.advance(10)  # compile / load the kernel
+    start, steps = time.perf_counter(), 0
+    while time.perf_counter() - start < seconds:
+        solver.advance(500)
+        steps += 500
+    return steps * 4e-5 / (time.perf_counter() - start)
+
+
+class Node:
+    """sim_node in a subprocess plus a subscriber of everything it streams."""
+
+    def __init__(self, *params: str, topics: tuple[str, ...] = TOPICS):
+        import rclpy
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import Float64MultiArray
+
+        args = [str(VENV_BIN / "sim_node"), "--ros-args"] + [a for p in params for a in ("-p", p)]
+        self.proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        rclpy.init()
+        self.rclpy = rclpy
+        self.node = rclpy.create_node("fst_bench")
+        self.clock: list[tuple[float, float]] = []
+        self.clip: list[tuple[float, float]] = []
+        self.counts = dict.fromkeys(topics, 0)
+        for topic in topics:
+            self.node.create_subscription(Float64MultiArray, f"/fst_sim/{topic}", self._count(topic), 10)
+        self.node.create_subscription(Clock, "/clock", lambda m: self.clock.append((time.monotonic(), m.clock.sec + 1e-9 * m.clock.nanosec)), 10)
+        self.spin_until(lambda: len(self.clock) > 5, 120.0)
+
+    def _count(self, topic: str):
+        def record(msg):
+            self.counts[topic] += 1
+            if topic == "clip/force":
+                self.clip.append((time.monotonic(), float(np.max(msg.data))))
+        return record
+
+    def spin_until(self, predicate, timeout: float) -> None:
+        end = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > end:
+                raise TimeoutError("sim_node did not answer")
+            self.rclpy.spin_once(self.node, timeout_sec=0.01)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.rclpy.spin_once(self.node, timeout_sec=0.01)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(15)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def streaming_factor(rate: float, seconds: float) -> tuple[float, float]:
+    """(achieved factor, messages per second per topic) running flat out at ``rate``."""
+    node = Node("real_time_factor:=100.0", f"publish_rate:={rate}")
+    try:
+        node.spin_for(2.0)  # past the start-up transient
+        n0, c0 = len(node.clock), dict(node.counts)
+        node.spin_for(seconds)
+        (w0, s0), (w1, s1) = node.clock[n0], node.clock[-1]
+        per_topic = min(node.counts[t] - c0[t] for t in node.counts) / (w1 - w0)
+        return (s1 - s0) / (w1 - w0), per_topic
+    finally:
+        node.close()
+
+
+def parameter_round_trip(sets: int) -> np.ndarray:
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    node = Node(topics=("clip/force",))  # the latency of the node, not of a subscriber busy with 4000-value profiles
+    try:
+        client = node.node.create_client(SetParameters, "/fst_sim/set_parameters")
+        assert client.wait_for_service(timeout_sec=30.0)
+        latencies, answers = [], []
+        for i in range(sets):
+            node.spin_for(0.3)
+            kp = 2e8 if i % 2 == 0 else 1e8
+            before = node.clip[-1][1]
+            request = SetParameters.Request(parameters=[Parameter(
+                name="kp", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=kp))])
+            start = time.monotonic()
+            future = client.call_async(request)
+            future.add_done_callback(lambda _f, a=answers, s=start: a.append(time.monotonic() - s))
+            n = len(node.clip)
+
+            def reflected(n=n, up=kp > 1.5e8, before=before) -> bool:
+                return any((v > 1.5 * before) if up else (v < before / 1.5) for _, v in node.clip[n:])
+
+            node.spin_until(lambda fut=future, r=reflected: fut.done() and r(), 5.0)
+            assert future.result().results[0].successful
+            arrival = next(t for t, v in node.clip[n:] if (v > 1.5 * before if kp > 1.5e8 else v < before / 1.5))
+            latencies.append(arrival - start)
+        return np.array(latencies), np.array(answers)
+    finally:
+        node.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=8.0, help="measuring time per case (s)")
+    parser.add_argument("--sets", type=int, default=20, help="parameter sets for the round trip")
+    parser.add_argument("--latency-only", action="store_true", help="only the parameter round trip")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=os.environ.get("FST_BENCH_DOMAIN", "47"),
+                          ROS_LOG_DIR=str(Path(tmp) / "log"))
+        offline = offline_factor(min(args.seconds, 5.0))
+        rates = () if args.latency_only else (50.0, 200.0)
+        print(f"offline real-time factor (paper_fst, dt = 40 us): {offline:.3f}")
+        for rate in rates:
+            achieved, per_topic = streaming_factor(rate, args.seconds)
+            print(f"sim_node at {rate:g} Hz: achieved factor {achieved:.3f}, {per_topic:.1f} msg/s per topic, "
+                  f"publishing overhead {100 * (1 - achieved / offline):.1f} %")
+        offline_after = offline_factor(min(args.seconds, 5.0))
+        print(f"offline real-time factor again: {offline_after:.3f} (machine drift between the runs)")
+        lat, answer = (a * 1e3 for a in parameter_round_trip(args.sets))
+        print(f"parameter set -> first reflecting ~/clip/force message: median {np.median(lat):.1f} ms, "
+              f"p90 {np.percentile(lat, 90):.1f} ms, max {lat.max():.1f} ms over {len(lat)} sets "
+              f"(the set_parameters answer itself: median {np.median(answer):.1f} ms, max {answer.max():.1f} ms)")
+
+
+if __name__ == "__main__":
+    main()
