@@ -49,6 +49,7 @@ class Node:
 
     def __init__(self, *params: str, topics: tuple[str, ...] = TOPICS):
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import Float64MultiArray
 
@@ -63,7 +64,14 @@ class Node:
         for topic in topics:
             self.node.create_subscription(Float64MultiArray, f"/fst_sim/{topic}", self._count(topic), 10)
         self.node.create_subscription(Clock, "/clock", lambda m: self.clock.append((time.monotonic(), m.clock.sec + 1e-9 * m.clock.nanosec)), 10)
+        self.publish_cost: list[float] = []
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._diagnostics, 10)
         self.spin_until(lambda: len(self.clock) > 5, 120.0)
+
+    def _diagnostics(self, msg) -> None:
+        values = {kv.key: kv.value for kv in msg.status[0].values}
+        if float(values.get("publish_cost_us", 0)) > 0:
+            self.publish_cost.append(float(values["publish_cost_us"]))
 
     def _count(self, topic: str):
         def record(msg):
@@ -95,8 +103,8 @@ class Node:
             self.proc.wait()
 
 
-def streaming_factor(rate: float, seconds: float) -> tuple[float, float]:
-    """(achieved factor, messages per second per topic) running flat out at ``rate``."""
+def streaming_factor(rate: float, seconds: float) -> tuple[float, float, float]:
+    """(achieved factor, messages per second per topic, node-side us per message set) running flat out at ``rate``."""
     node = Node("real_time_factor:=100.0", f"publish_rate:={rate}")
     try:
         node.spin_for(2.0)  # past the start-up transient
@@ -104,7 +112,7 @@ def streaming_factor(rate: float, seconds: float) -> tuple[float, float]:
         node.spin_for(seconds)
         (w0, s0), (w1, s1) = node.clock[n0], node.clock[-1]
         per_topic = min(node.counts[t] - c0[t] for t in node.counts) / (w1 - w0)
-        return (s1 - s0) / (w1 - w0), per_topic
+        return (s1 - s0) / (w1 - w0), per_topic, float(np.median(node.publish_cost))
     finally:
         node.close()
 
@@ -154,11 +162,12 @@ def main() -> None:
         rates = () if args.latency_only else (50.0, 200.0)
         print(f"offline real-time factor (paper_fst, dt = 40 us): {offline:.3f}")
         for rate in rates:
-            achieved, per_topic = streaming_factor(rate, args.seconds)
+            achieved, per_topic, cost = streaming_factor(rate, args.seconds)
+            offline = 0.5 * (offline + offline_factor(min(args.seconds, 3.0)))  # the machine is shared: track its drift
             print(f"sim_node at {rate:g} Hz: achieved factor {achieved:.3f}, {per_topic:.1f} msg/s per topic, "
-                  f"publishing overhead {100 * (1 - achieved / offline):.1f} %")
-        offline_after = offline_factor(min(args.seconds, 5.0))
-        print(f"offline real-time factor again: {offline_after:.3f} (machine drift between the runs)")
+                  f"publishing overhead {100 * (1 - achieved / offline):.1f} % (in the node: sampling and publishing "
+                  f"{cost:.0f} us per set, {100 * cost * 1e-6 * per_topic:.1f} % of wall time; the rest is the subscriber's CPU)")
+        print(f"offline real-time factor at the end: {offline:.3f} (overheads are against the mean of the offline runs around each case)")
         lat, answer = (a * 1e3 for a in parameter_round_trip(args.sets))
         print(f"parameter set -> first reflecting ~/clip/force message: median {np.median(lat):.1f} ms, "
               f"p90 {np.percentile(lat, 90):.1f} ms, max {lat.max():.1f} ms over {len(lat)} sets "

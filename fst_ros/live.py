@@ -153,6 +153,7 @@ class Status:
     real_time_factor: float
     achieved_factor: float
     step_cost_us: float  # wall time per RK4 step
+    publish_cost_us: float  # wall time to sample and publish one set of messages
     dt: float
     substeps: int
     dt_limit: float
@@ -259,6 +260,7 @@ class LiveSimulation:
     # ------------------------------------------------------------ worker side
     _dt: float | None = None
     _changed_at = 0.0
+    _out_busy, _outputs = 0.0, 0
     _achieved = math.nan
 
     def _run(self) -> None:
@@ -318,6 +320,7 @@ class LiveSimulation:
         self._next_publish_wall = self._anchor_wall
         self._window = (self._anchor_wall, self._solver.t)
         self._busy, self._steps = 0.0, 0
+        self._out_busy, self._outputs = 0.0, 0
 
     def _loop(self) -> None:
         self._anchor()
@@ -493,23 +496,28 @@ class LiveSimulation:
     # ------------------------------------------------------------ outputs
     def _emit(self, reason: str) -> None:
         solver = self._solver
+        start = time.perf_counter()
         self._on_output(Output(t=solver.t, y=solver.y.copy(), rear_position=solver.rear_position, model=self._model, reason=reason))
+        self._out_busy += time.perf_counter() - start
+        self._outputs += 1
 
     def _emit_status(self) -> None:
         now = time.monotonic()
         solver = getattr(self, "_solver", None)
         sim = solver.t if solver is not None else 0.0
-        achieved, cost = self._achieved, 0.0
+        achieved, cost, output_cost = self._achieved, 0.0, 0.0
         if solver is not None and hasattr(self, "_window"):
             wall0, sim0 = self._window
             if now - wall0 >= 0.5 * STATUS_PERIOD and self.state == "running":
                 achieved = self._achieved = (sim - sim0) / (now - wall0)
                 cost = self._busy / self._steps * 1e6 if self._steps else 0.0
+                output_cost = self._out_busy / self._outputs * 1e6 if self._outputs else 0.0
                 self._window = (now, sim)
                 self._busy, self._steps = 0.0, 0
+                self._out_busy, self._outputs = 0.0, 0
         self._on_status(Status(
             state=self.state, message=self.message, sim_time=sim, real_time_factor=self.real_time_factor,
-            achieved_factor=achieved, step_cost_us=cost, dt=self._dt or 0.0, substeps=getattr(self, "_substeps", 1),
+            achieved_factor=achieved, step_cost_us=cost, publish_cost_us=output_cost, dt=self._dt or 0.0, substeps=getattr(self, "_substeps", 1),
             dt_limit=solver.dt_limit if solver is not None else math.nan,
             limit_exact=getattr(self, "_limit_exact", False), passages=self.passages,
             chattering=bool(solver.chattering) if solver is not None else False,

@@ -177,6 +177,7 @@ class SimNode(Node):
             "real_time_factor": status.real_time_factor,
             "achieved_real_time_factor": status.achieved_factor,
             "step_cost_us": status.step_cost_us,
+            "publish_cost_us": status.publish_cost_us,
             "dt_s": status.dt,
             "substeps": status.substeps,
             "dt_limit_s": status.dt_limit,
