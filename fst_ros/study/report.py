@@ -110,6 +110,12 @@ def render(res: dict[str, StudyResult], docs: Path, reduced: bool = False) -> st
     add("| Table 5 frequencies | 1st mode 2-3 Hz, 5th 10-14 Hz | 0.04515 sqrt(u/m_r) = "
         + ", ".join(f"{r['formula_f1_rail_rho_Hz']:.1f}" for r in t5) + " Hz; model's lowest track eigenfrequency "
         + ", ".join(f"{r['model_f1_Hz']:.1f}" for r in t5) + " Hz | differ: see *Table 5* below |")
+    r15s, r15h = _row(f15["rows"], 2.9e6, 60.0), _row(f15["rows"], 5.8e6, 60.0)
+    if r15s and r15h:
+        ok = r15s["contact_force_increase_rate_pct"] > r15h["contact_force_increase_rate_pct"]
+        add(f"| Contact force, soft vs stiff bearings at 60 m/s (Fig 15b) | larger on soft bearings | increase rate "
+            f"{r15s['contact_force_increase_rate_pct']:.2f} % (Kb 2.9) vs {r15h['contact_force_increase_rate_pct']:.2f} % (Kb 5.8) | "
+            + ("agrees" if ok else "does not reproduce") + " |")
     add("| Table 6 | v / spacing | all 52 entries equal (one decimal for 15 m; whole hertz from the one-decimal value) | exact |")
     add("")
 
@@ -171,16 +177,23 @@ def render(res: dict[str, StudyResult], docs: Path, reduced: bool = False) -> st
             continue
         add(f"| {r['study']} | {r['value']} | {r['length_m']:.1f} | {r['rail_modes']} | {r['slab_modes']} | "
             + " | ".join(f"{r[m]:.4g}" for m in tol) + " |")
-    add("\nAs the paper says, deflections converge quickly and accelerations slowly: the acceleration needs the rail modes "
-        "up to the frequencies the 1 ms output resolves. The paper's 70 rail modes and 3 slab modes are the defaults; the table "
-        "shows where each response settles.\n")
+    add("\nAs the paper says, deflections converge quickly and accelerations slowly. Here the midpoint *deflection* settles "
+        "(within about 1 %) from about 70 rail modes and from 2 slab modes (the bending mode adds nothing at the midpoint), but the "
+        "peak *acceleration* keeps growing with every rail mode added up to 110: each mode adds a higher-frequency component "
+        "that the 1 ms output still resolves. So the paper's statement that 70 modes are enough holds for deflections and forces, "
+        "not for accelerations; acceleration-based results (and the velocity spectra above roughly the 70th mode's frequency, "
+        "(70 pi / l)^2 sqrt(EI/m_r) / 2 pi = " + _mode_hz(70) + " Hz) carry that truncation. The defaults stay at the paper's "
+        "70 and 3.\n")
     add(_fig("fig06_convergence_length.png", "Fig 6: midpoint responses against model length"))
     add(_fig("fig07_convergence_modes.png", "Fig 7: against rail modes and slab modes"))
 
     add("## Isolation (Figs 8-10)\n")
     add(f"Mid bearing (nearest the midpoint; the larger of the two equidistant) force with Kb = 5.8 MN/m and 580 MN/m: "
         f"peaks {iso['subgrade_force_max_isolated_N'] / 1e3:.1f} and {iso['subgrade_force_max_not_isolated_N'] / 1e3:.1f} kN, "
-        f"{iso['subgrade_force_reduction'] * 100:.1f} % less with isolation (paper: about 33 %). On a smooth track the clip force is "
+        f"{iso['subgrade_force_reduction'] * 100:.1f} % less with isolation (paper: about 33 %). The difference is not explained "
+        "by anything we can identify: the paper does not say whether its 'force transmitted to subgrade' is one bearing, a slab's "
+        "pair or a length of track, nor its slab mass per rail or per track; with one bearing under each clip on one rail "
+        "(DESIGN.md) the stiff bearings already share the load over several clips through the 100 MN/m clips. On a smooth track the clip force is "
         "a low-frequency force, so the reduction is mostly redistribution: the soft bearings spread the load over more bearings, "
         "as the paper concludes. Spectra are of the mid clip force over the passage window (front axle past l/4, after the "
         "model's entry transient), Hann window; the transmissibility is their ratio beside a single-degree-of-freedom isolator "
@@ -245,6 +258,10 @@ def render(res: dict[str, StudyResult], docs: Path, reduced: bool = False) -> st
     return "\n".join(L) + "\n"
 
 
+def _mode_hz(k: int, length: float = 104.0) -> str:
+    return f"{(k * np.pi / length) ** 2 * np.sqrt(2.0e11 * 3.05e-5 / 60.34) / (2 * np.pi):.0f}"
+
+
 def _agree_70(r: dict | None) -> str:
     if r is None:
         return "not computed"
@@ -277,11 +294,14 @@ def _conclusions(f14: dict, f15: dict, f17: dict, spec: dict) -> str:
     stiff_defl = series(f14, 200e6, defl) > series(f14, 25e6, defl)
     stiff_inc = series(f14, 200e6, inc) > series(f14, 25e6, inc)
     soft_defl = series(f15, 2.9e6, defl) > series(f15, 5.8e6, defl)
+    verdict = "agrees" if stiff_defl.mean() > 0.5 and stiff_inc.mean() > 0.5 else (
+        "**does not reproduce** for the clips: a softer clip makes the support (Kp/Hp and Kb/Hb in series) softer, so the rail "
+        "deflects more, and in this smooth-rail model its contact force increase rate is not lower either")
     out.append(f"1. *Stiff clips give higher deflections and contact forces.* Kp 200 vs 25 MN/m: deflection higher at "
                f"{stiff_defl.sum()} of {stiff_defl.size} speeds, contact force increase rate higher at {stiff_inc.sum()} of "
-               f"{stiff_inc.size}. *Soft bearings enlarge deflections:* Kb 2.9 vs 5.8 MN/m, deflection higher at {soft_defl.sum()} "
-               f"of {soft_defl.size} speeds (at 22-ish m/s: {series(f15, 2.9e6, defl)[0] * 1e3:.2f} vs "
-               f"{series(f15, 5.8e6, defl)[0] * 1e3:.2f} mm at 20 m/s).")
+               f"{stiff_inc.size}: {verdict}. *Soft bearings enlarge deflections:* Kb 2.9 vs 5.8 MN/m, deflection higher at "
+               f"{soft_defl.sum()} of {soft_defl.size} speeds ({series(f15, 2.9e6, defl)[0] * 1e3:.2f} vs "
+               f"{series(f15, 5.8e6, defl)[0] * 1e3:.2f} mm at 20 m/s): " + ("agrees." if soft_defl.mean() > 0.5 else "does not reproduce."))
     heavy = series(f17, 3280.0, "rail_max_band_level_dB") - series(f17, 1640.0, "rail_max_band_level_dB")
     k16 = {k: v for k, v in spec.items() if k.startswith("fig16")}
     rail20 = ", ".join(f"{k.split(': ')[1]}: {v['rail_level_above_20Hz_dB']:.1f} dB" for k, v in k16.items())
@@ -289,12 +309,19 @@ def _conclusions(f14: dict, f15: dict, f17: dict, spec: dict) -> str:
                f"Slab mass 3280 vs 1640 kg changes the maximum rail band level by {heavy.min():+.1f} to {heavy.max():+.1f} dB over the speeds.")
     if_max = max(r["impact_factor"] for n in (f14, f15, f17) for r in n["rows"] if not r.get("error"))
     inc_max = max(r[inc] for n in (f14, f15, f17) for r in n["rows"] if not r.get("error"))
+    rising = {key: [bool(np.all(np.diff(series(n, v, key)) >= 0)) for n in (f14, f15, f17) for v in {r["value"] for r in n["rows"]}]
+              for key in ("impact_factor", inc)}
     out.append(f"3. *Amplification at medium-high speeds.* Largest impact factor over all sweeps {if_max:.3f}, largest contact force "
-               f"increase rate {inc_max:.1f} %; both grow with speed in every sweep (tables below).")
+               f"increase rate {inc_max:.1f} %. The impact factor rises monotonically with speed in {sum(rising['impact_factor'])} of "
+               f"{len(rising['impact_factor'])} curves, the increase rate in {sum(rising[inc])} of {len(rising[inc])}: dynamic "
+               "amplification grows with speed (agrees), but without the resonant peaks of Fig 14.")
     f20 = {k.split(": ")[1]: v for k, v in spec.items() if k.startswith("fig20")}
     if len(f20) == 2:
         (a, va), (b, vb) = f20.items()
         out.append(f"4. *Stiff clip + soft bearing.* {a}: rail {va['rail_overall_dB']:.1f} dB, slab {va['slab_overall_dB']:.1f} dB; "
                    f"{b}: rail {vb['rail_overall_dB']:.1f} dB, slab {vb['slab_overall_dB']:.1f} dB (overall levels). The paper expects "
-                   "lower rail and higher slab vibration for the first.")
+                   "lower rail and higher slab vibration for the first: slab "
+                   + ("higher, agrees" if va["slab_overall_dB"] > vb["slab_overall_dB"] else "not higher, does not reproduce")
+                   + "; rail " + ("lower, agrees." if va["rail_overall_dB"] < vb["rail_overall_dB"] else
+                                  "not lower, does not reproduce (the soft-bearing case moves more as a whole at low frequency)."))
     return "\n".join(out) + "\n"
