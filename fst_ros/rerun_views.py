@@ -143,17 +143,25 @@ def log_baselines(rec: rr.RecordingStream, x_min: float, x_max: float) -> None:
         )
 
 
-def log_profile(rec: rr.RecordingStream, kind: str, t_s: float, x: np.ndarray, y_display: np.ndarray) -> None:
-    """One frame of a profile along x; ``y_display`` already scaled (non-finite samples break the strip)."""
-    rec.set_time(TIMELINE, duration=t_s)
-    rec.log(PROFILE_ENTITY[kind], rr.LineStrips2D(_strips(x, y_display), colors=[_COLOURS[kind]], radii=[0.08], draw_order=_DRAW_ORDER[kind]))
+def log_profile_styling(rec: rr.RecordingStream) -> None:
+    """Colour, width and draw order of each profile (and the wheel markers), logged once."""
+    for kind, entity in PROFILE_ENTITY.items():
+        rec.log(entity, rr.LineStrips2D.from_fields(colors=[_COLOURS[kind]], radii=[0.08], draw_order=_DRAW_ORDER[kind]), static=True)
+    rec.log(WHEELS_ENTITY, rr.Points2D.from_fields(radii=[0.6], colors=_WHEEL_COLOURS, draw_order=30.0), static=True)
 
 
-def log_wheels(rec: rr.RecordingStream, t_s: float, x: np.ndarray, y_display: np.ndarray) -> None:
-    """Wheel positions on the deflection view (at the wheels' own displacement, scaled)."""
-    rec.set_time(TIMELINE, duration=t_s)
-    points = np.column_stack([x, y_display]).astype(np.float32)
-    rec.log(WHEELS_ENTITY, rr.Points2D(points, radii=[0.6], colors=[_WHEEL_COLOURS[i % 4] for i in range(len(x))], draw_order=30.0))
+def log_profiles(rec: rr.RecordingStream, kind: str, t_s: list[float], strips: list[np.ndarray]) -> None:
+    """Frames of a profile along x, one polyline per frame (from :func:`profile_strip`), in one batch."""
+    if t_s:
+        columns = rr.LineStrips2D.columns(strips=strips).partition([1] * len(strips))
+        rec.send_columns(PROFILE_ENTITY[kind], indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(t_s))], columns=columns)
+
+
+def log_wheels(rec: rr.RecordingStream, t_s: list[float], points: list[np.ndarray]) -> None:
+    """Wheel markers on the deflection view (x, scaled own displacement), one (n, 2) array per frame."""
+    if t_s:
+        columns = rr.Points2D.columns(positions=np.concatenate(points)).partition([len(p) for p in points])
+        rec.send_columns(WHEELS_ENTITY, indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(t_s))], columns=columns)
 
 
 def log_series(rec: rr.RecordingStream, entity: str, t_s: np.ndarray, values: np.ndarray) -> None:
@@ -162,7 +170,7 @@ def log_series(rec: rr.RecordingStream, entity: str, t_s: np.ndarray, values: np
         rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(t_s))], columns=rr.Scalars.columns(scalars=values))
 
 
-def _strips(x: np.ndarray, y: np.ndarray) -> list[np.ndarray]:
+def profile_strip(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """One polyline through the finite samples, thinned to at most :data:`MAX_PROFILE_POINTS`.
 
     (One strip, not one per slab: Rerun converts strips one by one, and a strip per slab made
@@ -174,7 +182,7 @@ def _strips(x: np.ndarray, y: np.ndarray) -> list[np.ndarray]:
     if stride > 1:
         index = np.unique(np.r_[np.arange(0, x.size, stride), x.size - 1])
         x, y = x[index], y[index]
-    return [np.column_stack([x, y]).astype(np.float32)]
+    return np.column_stack([x, y]).astype(np.float32)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -191,6 +199,7 @@ def open_stream(rrd: str | Path | None, spawn: bool = False, recording_id: str |
     sinks = ([rr.FileSink(str(rrd))] if rrd is not None else []) + ([rr.GrpcSink()] if spawn else [])
     rec.set_sinks(*sinks, default_blueprint=blueprint())
     log_static_styling(rec)
+    log_profile_styling(rec)
     return rec
 
 
@@ -203,6 +212,8 @@ class _Profile:
     next_frame_s: float = -np.inf
     last_s: float = -np.inf
     pending: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    frame_times: list[float] = field(default_factory=list)  # frames waiting to be sent, and their strips
+    frame_strips: list[np.ndarray] = field(default_factory=list)
 
 
 class TrackViews:
@@ -213,7 +224,8 @@ class TrackViews:
     """
 
     MAX_PENDING = 2000  # profile frames kept while their layout is unknown
-    SERIES_BATCH = 256
+    SERIES_BATCH = 256  # rows per send_columns batch
+    PROFILE_BATCH = 25  # profile frames per batch (1 s of simulation at the default frame interval)
 
     def __init__(self, rec: rr.RecordingStream, frame_interval: float = DEFAULT_FRAME_INTERVAL) -> None:
         if frame_interval < 0:
@@ -225,6 +237,8 @@ class TrackViews:
         self._series: dict[str, tuple[list[float], list[np.ndarray]]] = {}
         self._n_wheels: int | None = None
         self._next_wheels_s = -np.inf
+        self._wheel_times: list[float] = []
+        self._wheel_points: list[np.ndarray] = []
         self._baselines = False
 
     def add(self, topic: str, t_s: float, data: Iterable[float], dims: list[tuple[str, int]] | None = None) -> None:
@@ -246,6 +260,12 @@ class TrackViews:
             self._wheels(t_s, np.asarray(data, dtype=float), dims or [])
 
     def flush(self) -> None:
+        """Send everything buffered: profile frames, wheel markers and series rows."""
+        for kind, profile in self.profiles.items():
+            log_profiles(self.rec, kind, profile.frame_times, profile.frame_strips)
+            profile.frame_times, profile.frame_strips = [], []
+        log_wheels(self.rec, self._wheel_times, self._wheel_points)
+        self._wheel_times, self._wheel_points = [], []
         for entity, (times, rows) in self._series.items():
             if times:
                 log_series(self.rec, entity, np.asarray(times), np.asarray(rows))
@@ -288,8 +308,11 @@ class TrackViews:
             return
         profile.next_frame_s = t_s + self.frame_interval
         scale = DEFLECTION_SCALE * 1e3 if kind in MIDPOINT_ENTITY else FORCE_SCALE * 1e-3
-        log_profile(self.rec, kind, t_s, profile.x, values * scale)
+        profile.frame_times.append(t_s)
+        profile.frame_strips.append(profile_strip(profile.x, values * scale))
         self.frames[kind] += 1
+        if len(profile.frame_times) >= self.PROFILE_BATCH:
+            self.flush()
 
     def _wheels(self, t_s: float, values: np.ndarray, dims: list[tuple[str, int]]) -> None:
         """Wheel markers from ``vehicle/state`` rows (columns named by dim[1]'s label: x, ..., z_wheel)."""
@@ -303,7 +326,8 @@ class TrackViews:
         table = values.reshape(dims[0][1], dims[1][1])
         x, z = table[:, columns.index("x")], table[:, columns.index("z_wheel")]
         on_track = (x >= profile.x[0]) & (x <= profile.x[-1]) & np.isfinite(z)
-        log_wheels(self.rec, t_s, x[on_track], z[on_track] * 1e3 * DEFLECTION_SCALE)
+        self._wheel_times.append(t_s)
+        self._wheel_points.append(np.column_stack([x[on_track], z[on_track] * 1e3 * DEFLECTION_SCALE]).astype(np.float32))
 
     def _row(self, entity: str, t_s: float, value: np.ndarray | float) -> None:
         times, rows = self._series.setdefault(entity, ([], []))
