@@ -285,3 +285,57 @@ def test_params_file_reset_and_pause(sim, tmp_path):
     answer = probe.call(SetBool, "/fst_sim/pause", SetBool.Request(data=False))
     assert answer.success
     probe.spin_until(lambda: probe.sim_time() > paused_at + 0.5, 5.0, "the clock to advance again")
+
+
+# ----------------------------------------------------------------- the pure helpers behind the node
+def test_parameter_validation_reasons():
+    from fst_ros.ros_params import check_value, descriptor, yaml_number
+
+    assert check_value("kp", 25_000_000) is None and check_value("kp", 2.5e7) is None
+    assert "2.5e+7" in check_value("kp", "25e6") and "string" in check_value("kp", "25e6")
+    assert check_value("kp", 0.0) == "kp = 0 N/m: must be > 0 N/m"
+    assert "finite" in check_value("kb", float("inf"))
+    assert "must be a number" in check_value("speed", True)
+    assert check_value("cp", 0) is None, "damping may be zero"
+    assert yaml_number(2e8) == "2.0e+8" and yaml_number(1.25e-5) == "1.25e-5"
+    kp = descriptor("kp")
+    assert "[N/m]" in kp.description and kp.floating_point_range[0].to_value == 1e12 and kp.dynamic_typing
+    assert descriptor("preset").read_only
+
+
+def test_sampler_matches_the_model_responses():
+    from fst_ros.messages import Sampler
+    from fst_ros.model import analysis, response
+    from fst_ros.model.config import load_config
+    from fst_ros.model.system import TrackModel
+
+    model = TrackModel(load_config(preset="paper_fst", overrides=["track.clip.stiffness=3.0e+7"]))
+    y = analysis.static_state(model, 30.0)
+    y[model.n_dof:] = np.random.default_rng(1).normal(scale=1e-3, size=model.n_dof)
+    sampler = Sampler(model)
+    np.testing.assert_allclose(sampler.rail_deflection(y), response.rail_deflection(model, y, sampler.rail_x), atol=1e-15)
+    np.testing.assert_allclose(sampler.slab_deflection(y), response.slab_deflection(model, y, sampler.slab_x), atol=1e-15)
+    np.testing.assert_allclose(sampler.clip_forces(model, y), response.clip_forces(model, y), rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(sampler.bearing_forces(model, y), response.bearing_forces(model, y), rtol=1e-12, atol=1e-9)
+    z_body, z_wheel = response.vehicle_coordinates(model, y)
+    state = sampler.vehicle_state(y, 30.0)
+    np.testing.assert_array_equal(state[:, 0], 30.0 + model.wheel_offsets)
+    np.testing.assert_array_equal(state[:, 1], z_body)
+    np.testing.assert_array_equal(state[:, 2], z_wheel)
+    assert np.isfinite(sampler.slab_deflection(y)).all()
+
+
+def test_stability_estimate_is_conservative():
+    from fst_ros.live import limit_factor, substeps_for
+    from fst_ros.model import analysis
+    from fst_ros.model.config import load_config
+    from fst_ros.model.system import TrackModel
+
+    # A contact spring as soft as the clips, so that Kp moves the limit (with Kc = 8e10 it barely does).
+    base = load_config(preset="paper_fst", overrides=["contact.stiffness=1.0e+8"])
+    stiff = base.replace(**{"track.clip.stiffness": 1.0e10})
+    old, new = analysis.stability_limit(TrackModel(base)), analysis.stability_limit(TrackModel(stiff))
+    assert new < 0.8 * old, "the case must move the limit"
+    assert old / limit_factor(base, stiff) <= new
+    assert limit_factor(stiff, base) == 1.0, "a softer track never shrinks the limit"
+    assert substeps_for(4e-5, 8.45e-5) == 1 and substeps_for(1e-4, 4e-5) == 3
