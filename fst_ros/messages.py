@@ -14,8 +14,8 @@ from __future__ import annotations
 import array
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.time import Time as RosTime
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 
@@ -142,16 +142,16 @@ def multi_array(values: np.ndarray, labels: tuple[str, ...]) -> Float64MultiArra
     return Float64MultiArray(layout=MultiArrayLayout(dim=dims, data_offset=0), data=as_array(values.ravel()))
 
 
-def time_msg(seconds: float) -> Time:
-    nanoseconds = int(round(seconds * 1e9))
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+def time_msg(seconds: float):
+    """builtin_interfaces/Time of ``seconds``."""
+    return RosTime(nanoseconds=int(round(seconds * 1e9))).to_msg()
 
 
 def clock(seconds: float) -> Clock:
     return Clock(clock=time_msg(seconds))
 
 
-def diagnostics(stamp: Time, level: bytes, message: str, values: dict[str, object], name: str = "fst_sim: simulation") -> DiagnosticArray:
+def diagnostics(stamp, level: bytes, message: str, values: dict[str, object], name: str = "fst_sim: simulation") -> DiagnosticArray:
     """One DiagnosticStatus (``level`` DiagnosticStatus.OK/WARN/ERROR) with the values as key/value strings."""
     status = DiagnosticStatus(
         level=level, name=name, message=message, hardware_id="fst_sim",
