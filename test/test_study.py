@@ -116,8 +116,8 @@ def test_dask_cluster_gives_the_same_numbers_as_local_processes():
     for a, b in zip(local.results[:2], remote.results[:2], strict=True):
         assert a.ok and b.ok
         for key in ("midpoint_rail_deflection_max", "impact_factor", "contact_force_increase_rate", "mid_clip_force_min"):
-            assert a.summary[key] == b.summary[key]
-        assert (a.channels["midpoint_rail_deflection"] == b.channels["midpoint_rail_deflection"]).all()
+            assert a.summary[key] == pytest.approx(b.summary[key], rel=1e-9)  # BLAS threading may reorder sums
+        assert a.channels["midpoint_rail_deflection"] == pytest.approx(b.channels["midpoint_rail_deflection"], rel=1e-9, abs=1e-15)
 
 
 def test_speed_sweep_fig14_reduced(opts):
