@@ -294,12 +294,14 @@ def _conclusions(f14: dict, f15: dict, f17: dict, spec: dict) -> str:
     stiff_defl = series(f14, 200e6, defl) > series(f14, 25e6, defl)
     stiff_inc = series(f14, 200e6, inc) > series(f14, 25e6, inc)
     soft_defl = series(f15, 2.9e6, defl) > series(f15, 5.8e6, defl)
+    stiff_if = series(f14, 200e6, "impact_factor") > series(f14, 25e6, "impact_factor")
     verdict = "agrees" if stiff_defl.mean() > 0.5 and stiff_inc.mean() > 0.5 else (
         "**does not reproduce** for the clips: a softer clip makes the support (Kp/Hp and Kb/Hb in series) softer, so the rail "
         "deflects more, and in this smooth-rail model its contact force increase rate is not lower either")
     out.append(f"1. *Stiff clips give higher deflections and contact forces.* Kp 200 vs 25 MN/m: deflection higher at "
                f"{stiff_defl.sum()} of {stiff_defl.size} speeds, contact force increase rate higher at {stiff_inc.sum()} of "
-               f"{stiff_inc.size}: {verdict}. *Soft bearings enlarge deflections:* Kb 2.9 vs 5.8 MN/m, deflection higher at "
+               f"{stiff_inc.size}: {verdict}. Only the relative dynamic part, the impact factor, is higher for the stiff clips "
+               f"({stiff_if.sum()} of {stiff_if.size} speeds), as Fig 14(a) shows. *Soft bearings enlarge deflections:* Kb 2.9 vs 5.8 MN/m, deflection higher at "
                f"{soft_defl.sum()} of {soft_defl.size} speeds ({series(f15, 2.9e6, defl)[0] * 1e3:.2f} vs "
                f"{series(f15, 5.8e6, defl)[0] * 1e3:.2f} mm at 20 m/s): " + ("agrees." if soft_defl.mean() > 0.5 else "does not reproduce."))
     heavy = series(f17, 3280.0, "rail_max_band_level_dB") - series(f17, 1640.0, "rail_max_band_level_dB")
