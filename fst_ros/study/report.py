@@ -301,7 +301,8 @@ def _conclusions(f14: dict, f15: dict, f17: dict, spec: dict) -> str:
     out.append(f"1. *Stiff clips give higher deflections and contact forces.* Kp 200 vs 25 MN/m: deflection higher at "
                f"{stiff_defl.sum()} of {stiff_defl.size} speeds, contact force increase rate higher at {stiff_inc.sum()} of "
                f"{stiff_inc.size}: {verdict}. Only the relative dynamic part, the impact factor, is higher for the stiff clips "
-               f"({stiff_if.sum()} of {stiff_if.size} speeds), as Fig 14(a) shows. *Soft bearings enlarge deflections:* Kb 2.9 vs 5.8 MN/m, deflection higher at "
+               f"({stiff_if.sum()} of {stiff_if.size} speeds), as Fig 14(a) shows. "
+               "*Soft bearings enlarge deflections:* Kb 2.9 vs 5.8 MN/m, deflection higher at "
                f"{soft_defl.sum()} of {soft_defl.size} speeds ({series(f15, 2.9e6, defl)[0] * 1e3:.2f} vs "
                f"{series(f15, 5.8e6, defl)[0] * 1e3:.2f} mm at 20 m/s): " + ("agrees." if soft_defl.mean() > 0.5 else "does not reproduce."))
     heavy = series(f17, 3280.0, "rail_max_band_level_dB") - series(f17, 1640.0, "rail_max_band_level_dB")
