@@ -261,10 +261,10 @@ def test_startup_refuses_a_bad_preset_or_value(venv_bin, ros_env):
 
 def test_params_file_reset_and_pause(sim, tmp_path):
     params = tmp_path / "fst_sim.yaml"
-    params.write_text("fst_sim:\n  ros__parameters:\n    preset: paper_fst\n    headway: 0\n    kb: 8000000\n")
+    params.write_text("fst_sim:\n  ros__parameters:\n    preset: paper_fst\n    headway: 0.2\n    kb: 8000000\n    speed: 60.0\n")
     probe = sim(params_file=params)
     assert probe.get_parameter("kb").double_value == 8e6, "an integer in the file becomes the double it means"
-    assert probe.get_parameter("headway").double_value == 0.0
+    assert probe.get_parameter("headway").double_value == 0.2
     rear = lambda: probe.array("vehicle/state")[0]  # noqa: E731  (row of the rear wheel: x first)
     probe.spin_until(lambda: rear() > 5.0, 10.0, "the train to move")
 
@@ -285,6 +285,13 @@ def test_params_file_reset_and_pause(sim, tmp_path):
     answer = probe.call(SetBool, "/fst_sim/pause", SetBool.Request(data=False))
     assert answer.success
     probe.spin_until(lambda: probe.sim_time() > paused_at + 0.5, 5.0, "the clock to advance again")
+
+    # Continuous operation: the train leaves (rear axle past 104 m), 0.2 s later the next one enters at x = 0.
+    probe.spin_until(lambda: rear() > 104.0, 10.0, "the train to leave the model")
+    probe.spin_until(lambda: rear() < 0.0, 5.0, "the next train")
+    front = probe.array("vehicle/state").reshape(4, 5)[3, 0]
+    assert 0.0 <= front < 2.0, f"front axle entering at x = 0 (60 m/s, 20 ms per message), got {front}"
+    probe.spin_until(lambda: int(diagnostic(probe)[2]["passages"]) >= 1, 3.0, "the passage count")
 
 
 # ----------------------------------------------------------------- the pure helpers behind the node
