@@ -52,6 +52,7 @@ setup(
             "recorder_node = fst_ros.recorder_node:main",
             "fst-replay = fst_ros.replay:main",
             "fst-study = fst_ros.study.cli:main",
+            "fst-demo = fst_ros.demo:main",
         ],
     },
 )
