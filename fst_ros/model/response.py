@@ -147,14 +147,3 @@ def derivatives(model: TrackModel, y: np.ndarray, rear_position: np.ndarray) -> 
     pos = np.ascontiguousarray(np.atleast_1d(np.asarray(rear_position, dtype=float)))
     out = _derivatives(ys, pos, model.kernel_data, model.n_scratch, model.n_wheels, model.n_rail_modes)
     return out.reshape(np.shape(y))
-
-
-def rail_acceleration(model: TrackModel, y: np.ndarray, rear_position: np.ndarray, x: float) -> np.ndarray:
-    """Rail acceleration d2Z_r/dt2 at fixed x (m/s^2)."""
-    dy = derivatives(model, y, rear_position)
-    return rail_velocity(model, dy, x)
-
-
-def slab_acceleration(model: TrackModel, y: np.ndarray, rear_position: np.ndarray, x: float) -> np.ndarray:
-    dy = derivatives(model, y, rear_position)
-    return slab_velocity(model, dy, x)

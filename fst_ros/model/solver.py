@@ -140,10 +140,3 @@ class RK4Solver:
         check_step(new_dt, dt_limit, self.allow_unstable)
         self.t0, self.n_steps = self.t, 0
         self.model, self.dt_limit, self.dt = model, float(dt_limit), new_dt
-
-    def derivative(self) -> np.ndarray:
-        """dy/dt at the current state (accelerations in the second half)."""
-        out = np.empty_like(self.y)
-        rhs(self.y, self.rear_position, self.model.kernel_data, out, self._gen,
-            self._wheel_phi, self._wheel_dphi, self._contact[2])
-        return out

@@ -9,7 +9,6 @@ of the same equations with every wheel in contact.  Units SI, positive down.
 
 from __future__ import annotations
 
-import dataclasses
 from functools import cached_property
 
 import numpy as np
@@ -268,7 +267,3 @@ class TrackModel:
     def with_changes(self, **dotted: object) -> TrackModel:
         """A new model with dotted config keys changed (validated), e.g. ``track.clip.stiffness``."""
         return TrackModel(self.config.replace(**dotted))
-
-
-def replace_config(config: ModelConfig, **changes: object) -> ModelConfig:
-    return dataclasses.replace(config, **changes)
