@@ -250,7 +250,7 @@ class LiveSimulation:
         known = self.known
         if known is None or self._dt is None:
             return None
-        cfg = known[0].replace(**dotted)
+        cfg = self._model.config.replace(**dotted)  # raises ConfigError for a combination the model refuses
         return substeps_for(self._dt, known[1] / limit_factor(known[0], cfg), ESTIMATE_SAFETY)
 
     def _send(self, command: tuple) -> None:

@@ -51,8 +51,9 @@ class SimNode(Node):
         for name, meta in ros_params.RUN.items():
             self.declare_parameter(name, meta["default"], ros_params.descriptor(name))
         # An integer from a params file or `-p kp:=100000000` is stored as the double it means.
-        self.set_parameters([Parameter(n, Parameter.Type.DOUBLE, float(self.get_parameter(n).value)) for n in ros_params.DOUBLES
-                             if self.get_parameter(n).type_ == Parameter.Type.INTEGER])
+        integers = [n for n in ros_params.DOUBLES if self.get_parameter(n).type_ == Parameter.Type.INTEGER]
+        if integers:
+            self.set_parameters([Parameter(n, Parameter.Type.DOUBLE, float(self.get_parameter(n).value)) for n in integers])
         config = config.replace(**{key: self._value(name) for name, key in ros_params.LIVE.items()})
         self.add_post_set_parameters_callback(self._apply)
 
@@ -101,7 +102,10 @@ class SimNode(Node):
         reason = ros_params.check_parameters(values)
         if reason is None and self._live is not None:
             changes = {ros_params.LIVE[n]: float(v) for n, v in values.items() if n in ros_params.LIVE}
-            substeps = self._live.estimated_substeps(changes) if changes else None
+            try:
+                substeps = self._live.estimated_substeps(changes) if changes else None
+            except ConfigError as err:
+                substeps, reason = None, str(err)
             if substeps is not None and substeps > MAX_SUBSTEPS:
                 reason = (f"{', '.join(f'{n} = {values[n]:g}' for n in values if n in ros_params.LIVE)} could lower the "
                           f"RK4 stability limit below dt / {MAX_SUBSTEPS} (estimate); restart with a smaller dt to run it")

@@ -346,3 +346,53 @@ def test_stability_estimate_is_conservative():
     assert old / limit_factor(base, stiff) <= new
     assert limit_factor(stiff, base) == 1.0, "a softer track never shrinks the limit"
     assert substeps_for(4e-5, 8.45e-5) == 1 and substeps_for(1e-4, 4e-5) == 3
+
+
+class _Log:
+    def __init__(self):
+        self.lines: list[str] = []
+
+    def info(self, text: str) -> None:
+        self.lines.append("INFO " + text)
+
+    def warning(self, text: str) -> None:
+        self.lines.append("WARN " + text)
+
+    def error(self, text: str) -> None:
+        self.lines.append("ERROR " + text)
+
+
+def test_live_change_substeps_then_rechecks_against_the_exact_limit():
+    """ROS-free: the worker behind the node, on a model where Kp moves the RK4 limit (soft contact spring)."""
+    from fst_ros.live import ESTIMATE_SAFETY, LiveSimulation, substeps_for
+    from fst_ros.model import analysis
+    from fst_ros.model.config import load_config
+    from fst_ros.model.system import TrackModel
+
+    base = load_config(preset="paper_fst", overrides=["contact.stiffness=1.0e+8"])
+    limit = analysis.stability_limit(TrackModel(base))
+    stiff_limit = analysis.stability_limit(TrackModel(base.replace(**{"track.clip.stiffness": 1.0e10})))
+    dt = 0.9 * limit
+    log, outputs = _Log(), []
+    live = LiveSimulation(base, outputs.append, lambda status: None, log, dt=dt, publish_rate=10.0)
+    live.start()
+    try:
+        end = time.monotonic() + 30
+        while not outputs:
+            assert time.monotonic() < end and live.state != "failed", log.lines
+            time.sleep(0.05)
+        live.change({"track.clip.stiffness": 1.0e10})
+        expected = substeps_for(dt, stiff_limit)
+        assert expected > 1, "the case must need substeps with the exact limit"
+        while not any("exact RK4 limit" in line for line in log.lines):
+            assert time.monotonic() < end, log.lines
+            time.sleep(0.05)
+        time.sleep(0.2)
+        change = next(line for line in log.lines if "changed at" in line)
+        assert "kp" not in change and "track.clip.stiffness 1e+08 -> 1e+10" in change
+        assert f"{substeps_for(dt, limit / 10, ESTIMATE_SAFETY)} substep(s)" in change, "the estimate: limit / sqrt(100)"
+        assert any(line.startswith("WARN") and f"{expected} substeps per step" in line for line in log.lines), log.lines
+        assert any(o.reason == "change" and o.model.config.track.clip.stiffness == 1e10 for o in outputs)
+        assert live.state == "running" and np.isfinite(outputs[-1].y).all()
+    finally:
+        live.stop()
