@@ -1,12 +1,7 @@
-"""What `fst_sim` puts on the wire: fast samplers of the model state and the message builders.
+"""What `fst_sim` puts on the wire: the message builders.
 
-:class:`Sampler` precomputes, once per track geometry, the matrices that turn a state
-``y`` into the published profiles and forces (the :mod:`fst_ros.model.response`
-functions recompute mode shapes on every call, which is too slow for 200 Hz).
-Stiffness and damping are read from the model at each call, so live parameter
-changes need no new sampler.  Everything is SI and positive downward (DESIGN.md 1).
-
-The layouts are documented in ``msg_docs/``.
+The values come from :class:`fst_ros.model.sampling.ProfileSampler`; everything is SI and
+positive downward (DESIGN.md 1).  The layouts are documented in ``msg_docs/``.
 """
 
 from __future__ import annotations
@@ -18,110 +13,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.time import Time as RosTime
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
-
-from .model import modes, response
-from .model.kernel import EIGHTH_CAR, SPRUNG_MASS
-from .model.simulate import profile_x
-from .model.system import TrackModel
-
-#: Column labels of ``~/vehicle/state`` (dim[1]); one row per wheel (dim[0]).
-VEHICLE_STATE_LABELS = ("x", "z_body", "z_wheel", "v_body", "v_wheel")
-
-
-class Sampler:
-    """Profiles and forces of one track geometry, from a state vector.
-
-    Parameters
-    ----------
-    model : TrackModel
-        Fixes the sampling points; the live values (Kp, Cp, Kb, Cb, Kc) come from the
-        model passed to each call, which must have the same geometry.
-    spacing : float
-        Distance between profile samples (m).
-    """
-
-    def __init__(self, model: TrackModel, spacing: float = 0.05):
-        self.n_dof = model.n_dof
-        self.n_rail = model.n_rail_modes
-        self.length = model.length
-        self.rail_x = profile_x(model, spacing)
-        self._rail_phi = modes.rail_mode_shapes(self.rail_x, model.length, model.n_rail_modes)
-        self.clip_x = model.clip_x.copy()
-        self.bearing_x = model.bearing_x.copy()
-        self._clip_phi = model.clip_phi.copy()
-        self._slab_slice = model.slab_slice
-        self._vehicle_slice = model.vehicle_slice
-        self._vehicle_kind = model.vehicle_kind
-        self.n_wheels = model.n_wheels
-        self._offsets = model.wheel_offsets.copy()
-        if model.is_floating_slab:
-            pitch, slab_length = model.config.track.slab_pitch, model.config.track.slab.length
-            index = np.clip(np.floor(self.rail_x / pitch).astype(int), 0, model.n_slabs - 1)
-            local = self.rail_x - model.slab_start[index]
-            inside = (local >= -1e-12) & (local <= slab_length + 1e-12)
-            # The slab profile has no samples in the joints: every published value is finite.
-            self.slab_x = self.rail_x[inside]
-            self._slab_profile = self._slab_operator(model, index[inside], local[inside])
-            self._slab_at_clip = self._slab_operator(model, model.clip_slab, model.clip_x - model.slab_start[model.clip_slab])
-            self._slab_at_bearing = self._slab_operator(
-                model, model.bearing_slab, model.bearing_x - model.slab_start[model.bearing_slab]
-            )
-        else:
-            self.slab_x = np.zeros(0)
-            empty = (np.zeros((0, 1), dtype=int), np.zeros((0, 1)))
-            self._slab_profile = self._slab_at_clip = self._slab_at_bearing = empty
-
-    @staticmethod
-    def _slab_operator(model: TrackModel, slab: np.ndarray, local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(indices into the slab coordinates, mode shape values), each (n_points, modes per slab)."""
-        slab_length = model.config.track.slab.length
-        shapes = modes.slab_mode_shapes(np.clip(local, 0.0, slab_length), slab_length, model.n_slab_modes)
-        index = np.arange(model.n_slab_modes)[None, :] * model.n_slabs + slab[:, None]  # mode-major storage
-        return index, shapes
-
-    @staticmethod
-    def _apply(operator: tuple[np.ndarray, np.ndarray], slab_coordinates: np.ndarray) -> np.ndarray:
-        index, shapes = operator
-        return (slab_coordinates[index] * shapes).sum(axis=1)
-
-    def rail_deflection(self, y: np.ndarray) -> np.ndarray:
-        """Z_r at :attr:`rail_x` (m)."""
-        return self._rail_phi @ y[: self.n_rail]
-
-    def slab_deflection(self, y: np.ndarray) -> np.ndarray:
-        """Z_s at :attr:`slab_x` (m)."""
-        return self._apply(self._slab_profile, y[self._slab_slice])
-
-    def clip_forces(self, model: TrackModel, y: np.ndarray) -> np.ndarray:
-        """Clip forces at :attr:`clip_x` (N, > 0 compression)."""
-        u, v = y[: self.n_dof], y[self.n_dof:]
-        clip = model.config.track.clip
-        gap = self._clip_phi @ u[: self.n_rail] - self._apply(self._slab_at_clip, u[self._slab_slice])
-        rate = self._clip_phi @ v[: self.n_rail] - self._apply(self._slab_at_clip, v[self._slab_slice])
-        return clip.stiffness * gap + clip.damping * rate
-
-    def bearing_forces(self, model: TrackModel, y: np.ndarray) -> np.ndarray:
-        """Bearing forces at :attr:`bearing_x` (N, > 0 pushes on the subgrade)."""
-        bearing = model.config.track.bearing
-        z = self._apply(self._slab_at_bearing, y[self._slab_slice])
-        dz = self._apply(self._slab_at_bearing, y[self.n_dof:][self._slab_slice])
-        return bearing.stiffness * z + bearing.damping * dz
-
-    def vehicle_state(self, y: np.ndarray, rear_position: float) -> np.ndarray:
-        """(n_wheels, 5): axle position x, Z_v, Z_w (m) and their velocities (m/s); NaN where a body is absent."""
-        out = np.full((self.n_wheels, len(VEHICLE_STATE_LABELS)), np.nan)
-        out[:, 0] = rear_position + self._offsets
-        u, v = y[: self.n_dof][self._vehicle_slice], y[self.n_dof:][self._vehicle_slice]
-        if self._vehicle_kind == EIGHTH_CAR:
-            out[:, 1], out[:, 2], out[:, 3], out[:, 4] = u[0::2], u[1::2], v[0::2], v[1::2]
-        elif self._vehicle_kind == SPRUNG_MASS:
-            out[:, 1], out[:, 3] = u, v
-        return out
-
-
-def contact_forces(model: TrackModel, y: np.ndarray, rear_position: float) -> np.ndarray:
-    """Wheel-rail contact force per wheel (N), :func:`response.contact_forces` (4 wheels: cheap enough)."""
-    return np.asarray(response.contact_forces(model, y, rear_position), dtype=float)
 
 
 # ------------------------------------------------------------------- messages

@@ -34,7 +34,7 @@ TIMELINE = "sim_time"
 DEFLECTION_SCALE = 4.0  # display units per mm of deflection (x is in m): a 3.5 mm rail dip draws 14 m deep
 FORCE_SCALE = 0.5  # display units per kN
 DEFAULT_FRAME_INTERVAL = 0.04  # s of simulation time between profile frames (25 per simulated second)
-MAX_PROFILE_POINTS = 1100  # points drawn per profile (the rail's 0.05 m samples are thinned to 0.1 m)
+MAX_PROFILE_POINTS = 1100  # points drawn per profile at most (the 0.1 m rail profile has 1041)
 
 PROFILE_KINDS = ("rail", "slab", "clip", "bearing")
 PROFILE_ENTITY = {

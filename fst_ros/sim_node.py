@@ -25,6 +25,7 @@ from std_srvs.srv import SetBool, Trigger
 from . import messages, ros_params
 from .live import LiveSimulation, Output, Status
 from .model.config import ConfigError, load_config
+from .model.sampling import VEHICLE_STATE_LABELS, ProfileSampler
 from .model.system import TrackModel
 
 STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -58,7 +59,7 @@ class SimNode(Node):
         self.add_post_set_parameters_callback(self._apply)
 
         model = TrackModel(config)
-        self._sampler = messages.Sampler(model)
+        self._sampler = ProfileSampler(model)
         self._pub = {
             name: self.create_publisher(Float64MultiArray, f"~/{name}", STREAM_QOS)
             for name in ("rail/deflection", "slab/deflection", "clip/force", "bearing/force", "wheel/contact_force", "vehicle/state")
@@ -160,9 +161,9 @@ class SimNode(Node):
         self._pub["slab/deflection"].publish(messages.multi_array(s.slab_deflection(y), ("x",)))
         self._pub["clip/force"].publish(messages.multi_array(s.clip_forces(model, y), ("clip",)))
         self._pub["bearing/force"].publish(messages.multi_array(s.bearing_forces(model, y), ("bearing",)))
-        self._pub["wheel/contact_force"].publish(messages.multi_array(messages.contact_forces(model, y, out.rear_position), ("wheel",)))
+        self._pub["wheel/contact_force"].publish(messages.multi_array(s.contact_forces(model, y, out.rear_position), ("wheel",)))
         self._pub["vehicle/state"].publish(
-            messages.multi_array(s.vehicle_state(y, out.rear_position), ("wheel", ",".join(messages.VEHICLE_STATE_LABELS)))
+            messages.multi_array(s.vehicle_state(y, out.rear_position), ("wheel", ",".join(VEHICLE_STATE_LABELS)))
         )
         self._clock_pub.publish(messages.clock(out.t))
 

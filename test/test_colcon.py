@@ -73,7 +73,7 @@ def test_colcon_build_installs_sim_node_for_ros2_run(workspace, venv_bin, ros_en
             assert proc.poll() is None, log.read_text()
             assert time.monotonic() < end, "no messages from the colcon-installed sim_node: " + log.read_text()
             rclpy.spin_once(node, timeout_sec=0.1)
-        assert len(got["rail"].data) == 2081
+        assert len(got["rail"].data) == 1041
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

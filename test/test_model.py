@@ -9,6 +9,7 @@ import pytest
 
 from fst_ros.model import analysis, response, simulate
 from fst_ros.model.config import ConfigError, load_config
+from fst_ros.model.sampling import ProfileSampler
 from fst_ros.model.solver import RK4Solver, StabilityError
 from fst_ros.model.system import TrackModel
 
@@ -208,3 +209,21 @@ def test_broken_config_files_are_refused_with_where(tmp_path):
         load_config(listing)
     with pytest.raises(ConfigError, match="track.clip = 3: must be a mapping"):
         load_config(overrides={"track.clip": 3})
+
+
+def test_profile_sampler_matches_the_model_responses():
+    """The node's precomputed sampler gives what the general response functions give."""
+    model = TrackModel(load_config(preset="paper_fst", overrides=["track.clip.stiffness=3.0e+7"]))
+    y = analysis.static_state(model, 30.0)
+    y[model.n_dof:] = np.random.default_rng(1).normal(scale=1e-3, size=model.n_dof)
+    sampler = ProfileSampler(model)
+    np.testing.assert_allclose(sampler.rail_deflection(y), response.rail_deflection(model, y, sampler.rail_x), atol=1e-15)
+    np.testing.assert_allclose(sampler.slab_deflection(y), response.slab_deflection(model, y, sampler.slab_x), atol=1e-15)
+    np.testing.assert_allclose(sampler.clip_forces(model, y), response.clip_forces(model, y), rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(sampler.bearing_forces(model, y), response.bearing_forces(model, y), rtol=1e-12, atol=1e-9)
+    z_body, z_wheel = response.vehicle_coordinates(model, y)
+    state = sampler.vehicle_state(y, 30.0)
+    np.testing.assert_array_equal(state[:, 0], 30.0 + model.wheel_offsets)
+    np.testing.assert_array_equal(state[:, 1], z_body)
+    np.testing.assert_array_equal(state[:, 2], z_wheel)
+    assert np.isfinite(sampler.slab_deflection(y)).all()

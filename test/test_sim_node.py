@@ -177,7 +177,7 @@ def test_streams_every_topic_in_real_time(sim):
         assert len(x) == probe.last[stream].layout.dim[0].size, name
         assert np.all(np.diff(x) > 0), name
     assert probe.last["wheel/contact_force"].layout.dim[0].size == 4
-    assert len(probe.array("rail_x")) == 2081 and probe.array("rail_x")[-1] == pytest.approx(104.0)
+    assert len(probe.array("rail_x")) == 1041 and probe.array("rail_x")[-1] == pytest.approx(104.0)
     assert len(probe.array("clip_x")) == 160
     # The static state carries the train: contact forces near the static wheel load (67.38 kN).
     assert probe.array("wheel/contact_force")[1:].mean() == pytest.approx(67.38e3, rel=0.3)
@@ -308,28 +308,6 @@ def test_parameter_validation_reasons():
     kp = descriptor("kp")
     assert "[N/m]" in kp.description and kp.floating_point_range[0].to_value == 1e12 and kp.dynamic_typing
     assert descriptor("preset").read_only
-
-
-def test_sampler_matches_the_model_responses():
-    from fst_ros.messages import Sampler
-    from fst_ros.model import analysis, response
-    from fst_ros.model.config import load_config
-    from fst_ros.model.system import TrackModel
-
-    model = TrackModel(load_config(preset="paper_fst", overrides=["track.clip.stiffness=3.0e+7"]))
-    y = analysis.static_state(model, 30.0)
-    y[model.n_dof:] = np.random.default_rng(1).normal(scale=1e-3, size=model.n_dof)
-    sampler = Sampler(model)
-    np.testing.assert_allclose(sampler.rail_deflection(y), response.rail_deflection(model, y, sampler.rail_x), atol=1e-15)
-    np.testing.assert_allclose(sampler.slab_deflection(y), response.slab_deflection(model, y, sampler.slab_x), atol=1e-15)
-    np.testing.assert_allclose(sampler.clip_forces(model, y), response.clip_forces(model, y), rtol=1e-12, atol=1e-9)
-    np.testing.assert_allclose(sampler.bearing_forces(model, y), response.bearing_forces(model, y), rtol=1e-12, atol=1e-9)
-    z_body, z_wheel = response.vehicle_coordinates(model, y)
-    state = sampler.vehicle_state(y, 30.0)
-    np.testing.assert_array_equal(state[:, 0], 30.0 + model.wheel_offsets)
-    np.testing.assert_array_equal(state[:, 1], z_body)
-    np.testing.assert_array_equal(state[:, 2], z_wheel)
-    assert np.isfinite(sampler.slab_deflection(y)).all()
 
 
 def test_stability_estimate_is_conservative():

@@ -237,7 +237,7 @@ def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
             out[n + nr + j] = -omega2 * slab[j] + inv_slab * force_on[nr + j]
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, nogil=True)
 def rk4_advance(y, s, dt, n_steps, d, work, gen, wheel_phi, wheel_dphi, contact, counters):
     """Advance ``y`` in place by ``n_steps`` classical RK4 steps of ``dt``; return the new ``s``.
 
@@ -246,6 +246,8 @@ def rk4_advance(y, s, dt, n_steps, d, work, gen, wheel_phi, wheel_dphi, contact,
     accumulates, per wheel, [separations, separations in the middle half of the
     rail].  On a smooth track a wheel stays on the rail away from the ends;
     repeated separations there are the signature of RK4 contact chatter.
+
+    Runs without the GIL, so a thread stepping the model leaves the others free.
     """
     k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     ny = y.shape[0]

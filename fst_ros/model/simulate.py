@@ -205,7 +205,7 @@ def snapshots(result: RunResult, times: list[float]) -> dict[str, np.ndarray]:
     return out
 
 
-def profile_x(model: TrackModel, spacing: float = 0.05) -> np.ndarray:
+def profile_x(model: TrackModel, spacing: float = 0.1) -> np.ndarray:
     """Sampling points along the rail for deflection profiles (m)."""
     n = max(2, int(round(model.length / spacing)) + 1)
     return np.linspace(0.0, model.length, n)
