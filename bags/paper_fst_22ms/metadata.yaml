@@ -2,7 +2,7 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 3935920000
+    nanoseconds: 3939760000
   starting_time:
     nanoseconds_since_epoch: 0
   message_count: 562
@@ -280,7 +280,7 @@ rosbag2_bagfile_information:
     starting_time:
       nanoseconds_since_epoch: 0
     duration:
-      nanoseconds: 3935920000
+      nanoseconds: 3939760000
     message_count: 562
   custom_data:
     producer: fst_ros
