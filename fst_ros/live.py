@@ -323,6 +323,7 @@ class LiveSimulation:
         self._out_busy, self._outputs = 0.0, 0
 
     def _loop(self) -> None:
+        self._periodic_t = -math.inf  # simulation time of the last periodic set
         self._anchor()
         next_status = time.monotonic()
         while not self._stop.is_set():
@@ -339,7 +340,11 @@ class LiveSimulation:
             lead = solver.t - (self._anchor_sim + (now - self._anchor_wall) * self.real_time_factor)
             # On pace, publish on a grid of simulated time; behind it, keep publish_rate in wall time.
             on_grid = solver.t >= self._next_publish - 1e-9 * period
-            if on_grid or (lead <= 0 and now >= self._next_publish_wall):
+            # A periodic set needs new simulation time: after a stall (a wait that overran a
+            # publish period) the same state is not sent twice.
+            fresh = solver.t > self._periodic_t
+            if fresh and (on_grid or (lead <= 0 and now >= self._next_publish_wall)):
+                self._periodic_t = solver.t
                 self._emit("period")
                 self._next_publish = max(self._next_publish + period, solver.t + 1e-3 * period) if on_grid else solver.t + period
                 self._next_publish_wall = now + 1.0 / self.publish_rate

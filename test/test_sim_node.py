@@ -362,10 +362,11 @@ def test_live_change_substeps_then_rechecks_against_the_exact_limit():
         live.change({"track.clip.stiffness": 1.0e10})
         expected = substeps_for(dt, stiff_limit)
         assert expected > 1, "the case must need substeps with the exact limit"
-        while not any("exact RK4 limit" in line for line in log.lines):
+        while not any("exact RK4 limit" in line for line in log.lines) or not any(
+            line.startswith("WARN") and f"{expected} substeps per step" in line for line in log.lines
+        ):
             assert time.monotonic() < end, log.lines
             time.sleep(0.05)
-        time.sleep(0.2)
         change = next(line for line in log.lines if "changed at" in line)
         assert "kp" not in change and "track.clip.stiffness 1e+08 -> 1e+10" in change
         assert f"{substeps_for(dt, limit / 10, ESTIMATE_SAFETY)} substep(s)" in change, "the estimate: limit / sqrt(100)"
