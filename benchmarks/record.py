@@ -109,12 +109,14 @@ def main() -> int:
             times.setdefault(conn.topic, []).append(timestamp)
     bag_clocks = set(times.get("/clock", []))
     lo, hi = min(bag_clocks), max(bag_clocks)
-    # Ticks the reference subscriber saw inside the bag's span (a topic's first match may lag by a few ticks).
+    # Ticks the reference subscriber saw inside the bag's span (a topic's first match may lag by a few
+    # ticks). The stop (SIGINT) lands at an arbitrary moment, so the bag's last tick may hold only part
+    # of its set (topics arrive on separate readers): the profiles are counted up to the tick before it.
     loss = {}
     for topic in ["/clock"] + [f"{NS}/{t}" for t in PROFILES]:
         have = set(times.get(topic, []))
         start = min(have) if have else hi
-        reference = [c for c in clocks if max(lo, start) <= c <= hi]
+        reference = [c for c in clocks if max(lo, start) <= c <= hi and (topic == "/clock" or c < hi)]
         loss[topic] = sum(c not in have for c in reference)
     sim_span = (hi - lo) * 1e-9
     wall = wall1 - wall0
