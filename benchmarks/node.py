@@ -7,7 +7,7 @@ paper_fst at dt = 40 us.  (1) The offline factor: RK4Solver.advance in this proc
 50 Hz and at 200 Hz (wall clock) to a subscriber of all of them: the achieved factor from
 /clock, and the overhead 1 - achieved / offline.  (3) sim_node at factor 1: the time from a
 `set_parameters` call on kp (alternately 1e8 and 2e8 N/m) to the first ~/clip/force message
-showing it (the clip force jumps with Kp at the step boundary).  Targets: overhead < 10 % at
+showing it (the clip force jumps with Kp at the step boundary), with a train on the track (5 m/s).  Targets: overhead < 10 % at
 50 Hz, round trip < 20 ms.  The two cores of the machine are shared: run it on a quiet machine.
 """
 
@@ -121,7 +121,10 @@ def parameter_round_trip(sets: int) -> np.ndarray:
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
-    node = Node(topics=("clip/force",))  # the latency of the node, not of a subscriber busy with 4000-value profiles
+    # The latency of the node, not of a subscriber busy with 1000-value profiles. At 5 m/s one train
+    # stays on the track for the whole measurement: between trains (headway) the clip forces are near
+    # zero and a Kp step would show only when the next train arrives.
+    node = Node("speed:=5.0", topics=("clip/force",))
     try:
         client = node.node.create_client(SetParameters, "/fst_sim/set_parameters")
         assert client.wait_for_service(timeout_sec=30.0)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import queue
 import subprocess
 import sys
@@ -38,8 +39,10 @@ DAMPING_KEYS = ("track.clip.damping", "track.bearing.damping")
 MASS_KEYS = ("track.slab.mass",)
 #: Fraction of an estimated (not exact) stability limit the step may use.
 ESTIMATE_SAFETY = 0.9
-#: Sub-chunk of compiled stepping between command checks (s of wall time).
-CHUNK_SECONDS = 1e-3
+#: Longest chunk of compiled stepping between command checks (s of wall time). The compiled
+#: loop releases the GIL, so the executor thread answers calls during a chunk; commands
+#: apply at the next chunk boundary.
+CHUNK_SECONDS = 4e-3
 #: Lag behind real time (s of wall time) beyond which the loop stops trying to catch up.
 MAX_LAG = 0.25
 STATUS_PERIOD = 1.0
@@ -116,6 +119,7 @@ class StabilityHelper:
 
 def _helper_main() -> None:
     """Child side of :class:`StabilityHelper`: one JSON config per line in, one JSON limit per line out."""
+    os.nice(10)  # background work: the node's stepping and publishing come first on a busy machine
     for line in sys.stdin:
         try:
             reply = {"limit": analysis.stability_limit(TrackModel(config_from_dict(json.loads(line))))}
@@ -354,7 +358,10 @@ class LiveSimulation:
             if -lead > MAX_LAG * self.real_time_factor:
                 self._anchor_wall, self._anchor_sim = now, solver.t  # stop catching up; physics is not skipped
             remaining = math.ceil((self._next_publish - solver.t) / self._dt - 1e-6)
-            self._advance(max(1, min(self._chunk, remaining)))
+            # Behind pace, a chunk ends by the next publish time of the wall clock, so publish_rate holds.
+            wall_left = self._next_publish_wall - time.monotonic()
+            fits = math.ceil(self._chunk * max(wall_left, 0.0) / CHUNK_SECONDS)
+            self._advance(max(1, min(self._chunk, remaining, fits)))
             self._check_passage()
 
     def _wait(self, seconds: float) -> None:

@@ -213,7 +213,6 @@ def _get(config, dotted: str) -> float:
 def main(args=None) -> None:
     rclpy.init(args=args)
     executor = SingleThreadedExecutor()  # right after init: a signal during start-up then ends spin cleanly
-    sys.setswitchinterval(5e-4)  # the worker holds the GIL in compiled steps; hand it over quickly
     node = None
     code = 0
     try:
