@@ -22,7 +22,11 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
 
+  <!-- recorder_node, fst-replay and fst-study also need mcap, mcap-ros2-support, rerun-sdk,
+       rosbags, matplotlib and dask, which have no rosdep keys: pip install ".[record,study]". -->
+
   <test_depend>python3-pytest</test_depend>
+  <test_depend>ament_index_python</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
