@@ -24,10 +24,13 @@ from .model.system import TrackModel
 
 
 def _executable(name: str) -> str:
-    here = Path(sys.executable).parent / name
-    found = str(here) if here.exists() else shutil.which(name)
+    """``name`` beside this command (a venv's bin/, or <prefix>/lib/fst_ros/ after colcon), else on PATH."""
+    for folder in (Path(sys.argv[0]).resolve().parent, Path(sys.executable).parent):
+        if (folder / name).exists():
+            return str(folder / name)
+    found = shutil.which(name)
     if found is None:
-        raise FileNotFoundError(f"{name} not found next to {sys.executable} or on PATH; run the set-up first")
+        raise FileNotFoundError(f"{name} not found beside {sys.argv[0]} or {sys.executable}, nor on PATH; run the set-up first")
     return found
 
 
