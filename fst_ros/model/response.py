@@ -41,11 +41,8 @@ def rail_velocity(model: TrackModel, y: np.ndarray, x: np.ndarray | float) -> np
 
 def _slab_values(model: TrackModel, a: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Slab field (from slab modal coordinates ``a``, shape (..., n_slabs * mns)) at x; NaN in joints."""
-    x = np.atleast_1d(np.asarray(x, dtype=float))
-    pitch, slab_length = model.config.track.slab_pitch, model.config.track.slab.length
-    index = np.clip(np.floor(x / pitch).astype(int), 0, model.n_slabs - 1)
-    local = x - model.slab_start[index]
-    inside = (local >= -1e-12) & (local <= slab_length + 1e-12)
+    slab_length = model.config.track.slab.length
+    index, local, inside = model.locate_on_slabs(x)
     shapes = modes.slab_mode_shapes(np.clip(local, 0, slab_length), slab_length, model.n_slab_modes)
     a = a.reshape(a.shape[:-1] + (model.n_slab_modes, model.n_slabs))  # mode-major storage
     values = np.einsum("...mp,pm->...p", a[..., :, index], shapes)

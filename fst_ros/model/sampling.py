@@ -49,10 +49,7 @@ class ProfileSampler:
         self.n_wheels = model.n_wheels
         self._offsets = model.wheel_offsets.copy()
         if model.is_floating_slab:
-            pitch, slab_length = model.config.track.slab_pitch, model.config.track.slab.length
-            index = np.clip(np.floor(self.rail_x / pitch).astype(int), 0, model.n_slabs - 1)
-            local = self.rail_x - model.slab_start[index]
-            inside = (local >= -1e-12) & (local <= slab_length + 1e-12)
+            index, local, inside = model.locate_on_slabs(self.rail_x)
             # The slab profile has no samples in the joints: every published value is finite.
             self.slab_x = self.rail_x[inside]
             self._slab_profile = self._slab_operator(model, index[inside], local[inside])
@@ -70,7 +67,7 @@ class ProfileSampler:
         """(indices into the slab coordinates, mode shape values), each (n_points, modes per slab)."""
         slab_length = model.config.track.slab.length
         shapes = modes.slab_mode_shapes(np.clip(local, 0.0, slab_length), slab_length, model.n_slab_modes)
-        index = np.arange(model.n_slab_modes)[None, :] * model.n_slabs + slab[:, None]  # mode-major storage
+        index = model.slab_dof(slab[:, None], np.arange(model.n_slab_modes)) - model.n_rail_modes
         return index, shapes
 
     @staticmethod

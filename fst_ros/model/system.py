@@ -90,13 +90,18 @@ class TrackModel:
         self.mid_bearings = self._nearest(self.bearing_x, self.midpoint)
 
     # ----------------------------------------------------------------- geometry
-    def _slab_of(self, x: np.ndarray, what: str) -> np.ndarray:
-        slab_length = self.config.track.slab.length
+    def locate_on_slabs(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For rail positions x (m): the slab under each, the slab-local position, and whether x is on it (not in a joint)."""
+        x = np.atleast_1d(np.asarray(x, dtype=float))
         index = np.clip(np.floor(x / self.config.track.slab_pitch).astype(np.int64), 0, self.n_slabs - 1)
         local = x - self.slab_start[index]
-        outside = (local < -1e-12) | (local > slab_length + 1e-12)
-        if outside.any():
-            raise ValueError(f"{what} at x = {x[outside][0]:g} m falls in a slab joint; change its spacing")
+        inside = (local >= -1e-12) & (local <= self.config.track.slab.length + 1e-12)
+        return index, local, inside
+
+    def _slab_of(self, x: np.ndarray, what: str) -> np.ndarray:
+        index, _, inside = self.locate_on_slabs(x)
+        if not inside.all():
+            raise ValueError(f"{what} at x = {x[~inside][0]:g} m falls in a slab joint; change its spacing")
         return index
 
     def _periodic(self, slab_index: np.ndarray, shapes: np.ndarray, what: str) -> int:
