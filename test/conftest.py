@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import itertools
 import os
+import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -43,3 +45,15 @@ def ros_env(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
 def venv_bin() -> Path:
     """Directory of the running interpreter's scripts (fst-sim, sim_node, ...)."""
     return Path(sys.executable).parent
+
+
+def end_process(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
+    """End a child process: ``sig``, then SIGKILL if it has not exited within ``timeout`` s; its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode

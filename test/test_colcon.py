@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from conftest import end_process
 
 rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("colcon_ros", reason="colcon from PyPI: pip install -e .[dev]")
@@ -77,11 +77,5 @@ def test_colcon_build_installs_sim_node_for_ros2_run(workspace, venv_bin, ros_en
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        end_process(proc)
     assert proc.returncode == 0, log.read_text()

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import end_process
 
 pytest.importorskip("rclpy")
 pytest.importorskip("rosbags")
@@ -90,13 +91,7 @@ def process(args: list, env: dict, log: Path):
         try:
             yield proc
         finally:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+            end_process(proc)
 
 
 @contextlib.contextmanager

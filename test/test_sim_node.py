@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import end_process
 
 rclpy = pytest.importorskip("rclpy")
 
@@ -50,13 +51,7 @@ class SimProcess:
         self.proc = subprocess.Popen(args, env=env, stdout=self._stderr, stderr=subprocess.STDOUT)
 
     def stop(self, sig: int = signal.SIGTERM) -> tuple[int, str]:
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        end_process(self.proc, sig)
         self._stderr.close()
         return self.proc.returncode, self.stderr_path.read_text()
 
