@@ -210,22 +210,23 @@ def test_live_kp_and_kb_changes_and_refusals(sim):
         probe.spin_for(1.0)  # "within a second"
         return mean_after(probe, name, since, reduce)
 
-    def clip_force_jumps(ratio_test) -> None:
-        """The clip force is Kp times a continuous compression: it jumps with Kp at the step boundary."""
+    def set_kp_and_see_clip_forces_jump(value, ratio_test) -> None:
+        """The clip force is Kp times a continuous compression: it jumps with Kp at the step boundary.
+
+        The node publishes that set at once, possibly before the parameter answer reaches the
+        test, so messages count from the moment the request is sent."""
         before, since = np.max(probe.array("clip/force")), time.monotonic()
+        ok, reason = probe.set_parameter("kp", value)
+        assert ok, reason
         probe.spin_until(lambda: any(ratio_test(np.max(m.data) / before) for t, m in probe.history["clip/force"] if t >= since),
                          1.0, "the clip forces to follow Kp")
 
     max_rail = settle_and_measure("rail/deflection", np.max)
-    ok, reason = probe.set_parameter("kp", 2.5e7)
-    assert ok, reason
-    clip_force_jumps(lambda ratio: ratio < 0.5)
+    set_kp_and_see_clip_forces_jump(2.5e7, lambda ratio: ratio < 0.5)
     soft_rail = settle_and_measure("rail/deflection", np.max)
     assert soft_rail > 1.05 * max_rail, "softer clips: the rail deflects more"
 
-    ok, reason = probe.set_parameter("kp", 200_000_000)  # an integer for a double is accepted
-    assert ok, reason
-    clip_force_jumps(lambda ratio: ratio > 4.0)
+    set_kp_and_see_clip_forces_jump(200_000_000, lambda ratio: ratio > 4.0)  # an integer for a double is accepted
     assert probe.get_parameter("kp").double_value == 2e8
     assert settle_and_measure("rail/deflection", np.max) < max_rail, "stiffer clips: the rail deflects less"
 
