@@ -30,8 +30,15 @@ ROOT = Path(__file__).resolve().parents[1]
 _PARTS = ("kernel_data", "wheel_kernel", "kernel")  # in import order
 
 
+#: ``load(WORK_TREE)``: the work tree's kernel, loaded the same way as a commit's, so that the two sides of a
+#: before/after comparison are compiled and called alike (the package's own kernel, called through RK4Solver,
+#: measured 3-8 % slower than the same source loaded here, on paper_fst: code placement, not the kernel).
+WORK_TREE = "worktree"
+
+
 def load(commit: str = BEFORE):
-    """The module ``fst_ros/model/kernel.py`` of ``commit`` (with its kernel_data and wheel_kernel)."""
+    """The module ``fst_ros/model/kernel.py`` of ``commit`` (with its kernel_data and wheel_kernel), or of the
+    work tree for :data:`WORK_TREE`."""
     prefix = f"_before_{commit}_"
     name = f"fst_ros.model.{prefix}kernel"
     if name in sys.modules:
@@ -41,8 +48,11 @@ def load(commit: str = BEFORE):
     folder.mkdir(exist_ok=True)
     module = None
     for part in _PARTS:
-        source = subprocess.run(["git", "show", f"{commit}:fst_ros/model/{part}.py"], cwd=ROOT, check=True,
-                                capture_output=True, text=True).stdout
+        if commit == WORK_TREE:
+            source = (ROOT / "fst_ros" / "model" / f"{part}.py").read_text()
+        else:
+            source = subprocess.run(["git", "show", f"{commit}:fst_ros/model/{part}.py"], cwd=ROOT, check=True,
+                                    capture_output=True, text=True).stdout
         for other in _PARTS:
             source = source.replace(f"from .{other} import", f"from .{prefix}{other} import")
         path = folder / f"{prefix}{part}.py"
@@ -60,6 +70,12 @@ def kernel_data(module, model: TrackModel, wheel_table: np.ndarray):
     """``module.KernelData`` for ``model``: today's fields where the old kernel has them, its clip table else."""
     today = model.kernel_data._replace(wheel_table=wheel_table)._asdict()
     fields = {}
+    if "clip_phi_split" in module.KernelData._fields:  # the mirror-split kernel (before the half-shift quads)
+        sign = modes.rail_mirror_signs(model.n_rail_modes, model.rail_periodic)
+        order = np.concatenate([np.flatnonzero(sign > 0), np.flatnonzero(sign < 0)]).astype(np.int64)
+        today["rail_mode_order"] = order
+        today["clip_phi_split"] = np.ascontiguousarray(model.clip_phi[: (len(model.clip_x) + 1) // 2][:, order].T)
+        today["n_mirror_even"] = int((sign > 0).sum())
     for name in module.KernelData._fields:
         if name in today:
             fields[name] = today[name]

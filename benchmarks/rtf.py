@@ -9,7 +9,8 @@ Prints simulated seconds per wall second (one thread) for
 their ratios, the cost per RK4 step, and how it scales with rail modes and slabs; then, side by side in
 interleaved rounds (CPU time of this thread, so another process's load on the shared machine counts least),
 the step cost of the kernel of another commit (benchmarks/before.py: by default HEAD, so a kernel change in the
-work tree is timed against the last commit; --before COMMIT another) and of the work tree's, on the
+work tree is timed against the last commit; --before COMMIT another) and of the work tree's, both loaded and
+stepped alike (benchmarks/before.py), on the
 paper-literal case, the like-for-like case (line_fst, half car, Hertz, dt auto) and six half cars, with the
 multiply-adds per second of the clip coupling against the core's measured peak (benchmarks/peak.py).
 """
@@ -142,7 +143,7 @@ def before_after(rounds: int, steps: int, commit: str) -> None:
     medians and ratios."""
     from fst_ros.model import simulate
 
-    old = before.load(commit)
+    old, today = before.load(commit), before.load(before.WORK_TREE)
     lines = {}
     for name, (preset, overrides, dt) in CASES.items():
         config = load_config(preset=preset, overrides={"vehicle.start_position": 30.0, "solver.duration": 1.0, **overrides})
@@ -155,6 +156,7 @@ def before_after(rounds: int, steps: int, commit: str) -> None:
         if traffic is not None:
             traffic.advance(new, 1)  # wheels placed; the old kernel steps the same wheel table (no traffic events)
         was = before.BeforeSolver(old, model, new.y, dt, new.rear_position, new.wheel_table.copy())
+        new = before.BeforeSolver(today, model, new.y, dt, new.rear_position, new.wheel_table.copy())
         lines[name] = (model, dt, new, was)
     for _, _, new, was in lines.values():
         new.advance(5)
