@@ -1,13 +1,14 @@
-"""The compiled right-hand side (kernel.rhs: the mirror-split clip table, fused bearing pass, stride-4 mode
-recurrences, the inlined stages) against eq. 9-12 assembled independently as dense matrices (matrices.py's
-track and suspension matrices, with the degraded supports' own coefficients) with the contact law written out
-here, to 1e-10: paper, endless, half-car, Hertz, rough-rail, flat and faulted cases, wheels in contact and,
-on the endless track, slots on the virtual ground."""
+"""The compiled right-hand side (kernel.rhs: the mirror-split clip table, the ring's quarter table
+(_quad_coupling), the two-clip and two-bearing slab passes, stride-4 mode recurrences, the inlined stages)
+against eq. 9-12 assembled independently as dense matrices (matrices.py's track and suspension matrices, with
+the degraded supports' own coefficients) with the contact law written out here, to 1e-10: paper, endless,
+half-car, Hertz, rough-rail, flat and faulted cases, wheels in contact and, on the endless track, slots on the
+virtual ground."""
 
 import numpy as np
 import pytest
 
-from fst_ros.model import analysis, response
+from fst_ros.model import analysis, modes, response
 from fst_ros.model.config import load_config
 from fst_ros.model.system import TrackModel
 
@@ -23,6 +24,8 @@ FAULTS = [{"component": "clip", "from": 20.0, "to": 21.5, "stiffness_factor": 0.
 CASES = {
     "paper": ("paper_fst", {}),
     "endless": ("line_fst", {}),
+    # 79 slabs: 190 clips on the ring, not a multiple of 4, so the ring takes the mirror-split table.
+    "endless_mirror_pairs_only": ("line_fst", {"track.n_slabs": 79}),
     "half_car": ("line_fst", {"vehicle.kind": "half_car"}),
     "hertz": ("paper_fst", {"contact.law": "hertz"}),
     "half_car_hertz_endless": ("line_fst", {"vehicle.kind": "half_car", "contact.law": "hertz"}),
@@ -86,6 +89,8 @@ def test_kernel_equals_dense_equations(case):
     preset, overrides = CASES[case]
     model = TrackModel(load_config(preset=preset, overrides={"vehicle.start_position": 30.0, **overrides}))
     assert model.kernel_data.faulted == ("track.faults" in overrides)
+    # Which clip coupling the case runs: the quarter table on the ring when its clips come in fours.
+    assert (model.kernel_data.clip_phi_quad.shape[0] > 0) == (model.endless and len(model.clip_x) % 4 == 0)
     if model.faulted:
         assert model.kernel_data.n_mixed_clips > 0
     rng = np.random.default_rng(5)
@@ -125,3 +130,33 @@ def test_paper_presets_keep_the_papers_step_and_line_fst_takes_the_contacts_own(
         assert plan.dt_limit / 3 < plan.dt <= plan.dt_limit / 2
         if law == "hertz":  # the softer contact's limit (667 us against 84.5 us) carries the step with it
             assert plan.dt >= 5 * 4e-5
+
+
+@pytest.mark.parametrize("preset", ["paper_fst", "line_fst"])
+def test_the_tables_symmetries_hold_at_the_clips(preset):
+    """The signs the clip tables are split by (modes.rail_mirror_signs, rail_shift_signs), against the mode shapes
+    written out here at the model's own clips: phi_k(l - x) = m_k phi_k(x), and phi_k(x + l/2) = t_k phi_k(x)
+    wherever t_k is not 0 (sine modes: the even ones; the ring: all of them)."""
+    model = TrackModel(load_config(preset=preset))
+    length, nr, x = model.length, model.n_rail_modes, model.clip_x
+    if model.endless:
+        n = (np.arange(nr) + 1) // 2
+        def shapes(at):
+            phase = np.multiply.outer(at, 2.0 * np.pi * n / length)
+            out = np.where(np.arange(nr) % 2 == 1, np.cos(phase), np.sin(phase))
+            out[:, 0] = np.sqrt(0.5)
+            return out
+    else:
+        def shapes(at):
+            return np.sin(np.multiply.outer(at, np.arange(1, nr + 1) * np.pi / length))
+    mirror = modes.rail_mirror_signs(nr, model.rail_periodic)
+    shift = modes.rail_shift_signs(nr, model.rail_periodic)
+    np.testing.assert_allclose(shapes(length - x), shapes(x) * mirror, rtol=0, atol=1e-12)
+    half = x[: len(x) // 2]
+    keep = shift != 0
+    np.testing.assert_allclose(shapes(half + 0.5 * length)[:, keep], shapes(half)[:, keep] * shift[keep], rtol=0,
+                               atol=1e-12)
+    assert keep.sum() == (nr if model.endless else nr // 2)
+    # Where the shift is 0 it is no symmetry: some clip's value is neither +phi nor -phi.
+    moved, here = shapes(half + 0.5 * length)[:, ~keep], shapes(half)[:, ~keep]
+    assert (np.abs(np.abs(moved) - np.abs(here)).max(axis=0) > 1e-3).all()

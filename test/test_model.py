@@ -141,11 +141,13 @@ def test_forced_unstable_run_is_flagged_as_chatter_and_stable_run_is_not(fst_lim
         )
         return simulate.summary(simulate.run(cfg, dt_limit=fst_limit))
 
-    # Above the limit the contact force grows until the envelope watch stops the run (70 P0 by 0.29 s), the step named
-    # as the cause; the chatter flag is the earlier sign where the watch has not stopped it yet.
+    # Above the limit the contact force grows until the envelope watch stops the run, the step named as the cause;
+    # the wheels leave the rail again and again on the way (the chatter flag, where the watch has not stopped the
+    # run yet).  The growth starts from round-off, so when it gets there (0.04-0.75 s at 1.25-1.35 times the
+    # limit), and whether in the middle half of the rail, changes with the kernel's order of summation.
     unstable = run(1.3)
     assert unstable["status"] == "out_of_range" and "above the RK4 stability limit" in unstable["message"], unstable["message"]
-    assert unstable["contact_chatter"] or max(unstable["contact_separations_interior"]) >= 1
+    assert unstable["contact_chatter"] or min(unstable["contact_separations"]) >= 5, unstable["contact_separations"]
     stable = run(0.95)
     assert stable["contact_chatter"] is False
     assert stable["contact_separations_interior"] == [0, 0, 0, 0]

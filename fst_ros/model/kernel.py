@@ -42,19 +42,20 @@ from .wheel_kernel import (  # noqa: F401 - re-exported beside rhs
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def scratch_offsets(nr, ns, nsm, n_clips, rows, nw):
+def scratch_offsets(nr, ns, nsm, n_clips, nw):
     """Where :func:`rhs` keeps, in its scratch vector, the clip loads, the per-wheel block (7 rows of nw: x, rail
     deflection, velocity, slope, load, ground, on the rail) and every bearing's force; :func:`fold_extremes`
     reads them there.  The whole layout, in order: generalised forces on the rail and slab modes (n_track); the
     rail's combined vector and the clips' forces on the rail modes, in split order (nr each); the clip loads
     (n_clips); the mirror passes' halves (2 rows of ceil(n_clips / 2)); the slabs' combined vector
-    (n_slabs x slab modes); one bearing position's deflections and velocities on every slab (2 n_slabs); the
-    wheel block; where ``wheel_phi`` was evaluated (nw); the bearing forces.  TrackModel.n_scratch is its length.
-    From counts (nr rail modes, ns slabs of nsm modes, rows = ceil(n_clips / 2), nw wheels), not from the kernel
-    data: every array field read from it costs reference counting."""
+    (n_slabs x slab modes); two bearing positions' deflections and velocities on every slab (4 n_slabs); the
+    wheel block; where ``wheel_phi`` was evaluated (nw); the bearing forces; the ring's quad passes' quarters
+    (4 rows of floor(n_clips / 4), :func:`_quad_coupling`).  TrackModel.n_scratch is its length.
+    From counts (nr rail modes, ns slabs of nsm modes, nw wheels), not from the kernel data: every array field
+    read from it costs reference counting."""
     n_slab_dof = ns * nsm
     clips = nr + n_slab_dof + 2 * nr
-    wheels = clips + n_clips + 2 * rows + n_slab_dof + 2 * ns
+    wheels = clips + n_clips + 2 * ((n_clips + 1) // 2) + n_slab_dof + 4 * ns
     bearings = wheels + 8 * nw
     return clips, wheels, bearings
 
@@ -101,39 +102,80 @@ def _table_transposed_times(table, first, last, vector, out):
 
 
 @njit(cache=True, fastmath=True)
+def _quad_coupling(table, classes, combined, clip_load, part, rail_from_clips, faulted, scale):
+    """The rail/clip coupling of :func:`rhs` on the ring, where every rail mode is +-itself under both the mirror
+    M: x -> L - x and the half shift S: x -> x + L/2 (modes.rail_mirror_signs, modes.rail_shift_signs), and the
+    evenly spaced clips (a multiple of 4) map onto clips: i, M i = n - 1 - i, S i = n/2 + i and MS i = n/2 - 1 - i
+    share one row of phi, with the signs (1, m, t, m t) of a mode of mirror sign m and shift sign t.  Per class
+    (rows ``classes[c]`` to ``classes[c + 1]`` of ``table``, phi at the first quarter of the clips, in the order
+    (m, t) = (+, +), (+, -), (-, +), (-, -)) one pass gives that class's share a_mt at the first-quarter clips, the
+    four clips' rail deflections are the signed sums of the four shares, and back onto the modes each class
+    takes G_mt = F_i + m F_Mi + t F_Si + m t F_MSi.  Each table entry is one multiply-add each way: a quarter of
+    the work of the whole table (the first butterflies of the Fourier transform the ring's table is).  On
+    entry ``clip_load`` holds the slab side's share of each clip's force; on return the whole force (times the
+    clip's stiffness factor when ``faulted``), and ``rail_from_clips`` (zero on entry) has -G phi added."""
+    n_clips = clip_load.shape[0]
+    quarter = n_clips // 4
+    half = n_clips // 2
+    for c in range(4):
+        _table_times(table, classes[c], classes[c + 1], combined, part[c * quarter : (c + 1) * quarter])
+    for i in range(quarter):
+        j = half - 1 - i  # MS i
+        mi = n_clips - 1 - i  # M i
+        si = half + i  # S i
+        pp, pm = part[i], part[quarter + i]
+        mp, mm = part[2 * quarter + i], part[3 * quarter + i]
+        f_i = clip_load[i] + ((pp + pm) + (mp + mm))
+        f_mi = clip_load[mi] + ((pp + pm) - (mp + mm))
+        f_si = clip_load[si] + ((pp - pm) + (mp - mm))
+        f_j = clip_load[j] + ((pp - pm) - (mp - mm))
+        if faulted:
+            f_i *= scale[i]
+            f_mi *= scale[mi]
+            f_si *= scale[si]
+            f_j *= scale[j]
+        clip_load[i] = f_i
+        clip_load[mi] = f_mi
+        clip_load[si] = f_si
+        clip_load[j] = f_j
+        part[i] = (f_i + f_mi) + (f_si + f_j)
+        part[quarter + i] = (f_i + f_mi) - (f_si + f_j)
+        part[2 * quarter + i] = (f_i - f_mi) + (f_si - f_j)
+        part[3 * quarter + i] = (f_i - f_mi) - (f_si - f_j)
+    for c in range(4):
+        _table_transposed_times(table, classes[c], classes[c + 1], part[c * quarter : (c + 1) * quarter],
+                                rail_from_clips)
+
+
+@njit(cache=True, fastmath=True)
 def clip_damping_corrections(d, dq, dslab, clip_load, rail_from_clips):
     """Add, for each clip whose damping factor f_c differs from its stiffness factor f_k, the damping its
     scaled force ``f_k (Kp (Zr - Zs) + Cp (dZr - dZs))`` lacks: ``Cp (f_c - f_k) (dZr - dZs)`` (eq. 4), to its
-    load and, as in :func:`rhs`, -F phi to the rail modes (``rail_from_clips``, split order; the slab modes
-    take it from ``clip_load``)."""
-    table = d.clip_phi_split
+    load and, as in :func:`rhs`, -F phi to the rail modes (``rail_from_clips``, in the tables' order; the slab
+    modes take it from ``clip_load``)."""
+    table = d.clip_phi  # (n_clips, nr), mode order
     order = d.rail_mode_order
     clip_shape = d.clip_shape
     e = d.fault_data
-    nr = table.shape[0]
-    ne = d.n_mirror_even
+    nr = table.shape[1]
     ns = d.n_slabs
     n_clips = d.n_clips
     cps = clip_shape.shape[0]
     nsm = clip_shape.shape[1]
-    n_half = table.shape[1]
     base = n_clips + 2 * ns * d.bearing_shape.shape[0]
     for r in range(d.n_mixed_clips):
         i = int(e[base + 2 * r])
-        mirror = i >= n_half  # the second half's clips are the first half's mirrored (see rhs)
-        col = n_clips - 1 - i if mirror else i
+        row = table[i]
         rate = 0.0
-        for c in range(nr):
-            value = table[c, col] * dq[order[c]]
-            rate += -value if mirror and c >= ne else value
+        for k in range(nr):
+            rate += row[k] * dq[k]
         sl, ci = i // cps, i % cps
         for m in range(nsm):
             rate -= clip_shape[ci, m] * dslab[m * ns + sl]
         extra = e[base + 2 * r + 1] * rate
         clip_load[i] += extra
         for c in range(nr):
-            value = table[c, col] * extra
-            rail_from_clips[c] -= -value if mirror and c >= ne else value
+            rail_from_clips[c] -= row[order[c]] * extra
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -156,7 +198,9 @@ def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
     wheel_offsets = d.wheel_offsets
     wheel_table = d.wheel_table
     order = d.rail_mode_order
-    table = d.clip_phi_split  # (nr, rows): column-major, so each pass below runs along the clips
+    pair_table = d.clip_phi_pair  # (pair modes, rows): each pass below runs along the clips
+    quad_table = d.clip_phi_quad  # (quad modes, quarter)
+    quad_classes = d.quad_classes
     faulted = d.faulted
     scale = d.fault_data
     n = y.shape[0] // 2
@@ -170,9 +214,10 @@ def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
     slab = y[nr:n_track]  # A[m * ns + slab]: slab modes are stored mode-major
     dslab = y[n + nr : n + n_track]
     out[:n] = y[n:]
-    rows = table.shape[1]
+    rows = (n_clips + 1) // 2
+    quarter = n_clips // 4
     nw = wheel_offsets.shape[0]
-    clip0, wheel0, bearing0 = scratch_offsets(nr, ns, nsm, n_clips, rows, nw)
+    clip0, wheel0, bearing0 = scratch_offsets(nr, ns, nsm, n_clips, nw)
     force_on = scratch[:n_track]  # generalised forces on rail modes, then slab modes
     combined = scratch[n_track : n_track + nr]
     rail_from_clips = scratch[n_track + nr : clip0]
@@ -183,11 +228,15 @@ def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
     at += 2 * rows
     slab_combined = scratch[at : at + ns * nsm]
     at += ns * nsm
-    z_slab = scratch[at : at + ns]
+    z_slab = scratch[at : at + ns]  # a bearing's deflection on every slab, then its force
     v_slab = scratch[at + ns : at + 2 * ns]
+    z_other = scratch[at + 2 * ns : at + 3 * ns]  # the second bearing's, when both are done in one pass
+    v_other = scratch[at + 3 * ns : at + 4 * ns]
     wheels = scratch[wheel0 : wheel0 + 7 * nw]
     wheel_x = scratch[wheel0 + 7 * nw : bearing0]  # where wheel_phi was evaluated
-    bearing_load = scratch[bearing0:]  # every bearing's force, bearing i = slab * bps + b (read by fold_extremes)
+    bps = bearing_shape.shape[0] if ns > 0 else 0
+    bearing_load = scratch[bearing0 : bearing0 + ns * bps]  # bearing i = slab * bps + b (read by fold_extremes)
+    quad_part = scratch[bearing0 + ns * bps : bearing0 + ns * bps + 4 * quarter]  # the ring's (_quad_coupling)
     force_on[:] = 0.0
 
     # Rail clips (eq. 4): F = Kp (Zr - Zs) + Cp (dZr - dZs), the law of forces.clip_force.
@@ -204,80 +253,135 @@ def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
     for j in range(ns * nsm):
         slab_combined[j] = kp * slab[j] + cp * dslab[j]
     clip_load[:] = 0.0
-    for c in range(cps):
+    if cps == 2:  # two clips a slab (every preset): both in one pass, so the interleaved clip loads vectorise
         for m in range(nsm):
-            shape = clip_shape[c, m]
+            s0, s1 = clip_shape[0, m], clip_shape[1, m]
             for sl in range(ns):
-                clip_load[sl * cps + c] -= shape * slab_combined[m * ns + sl]
+                share = slab_combined[m * ns + sl]
+                clip_load[2 * sl] -= s0 * share
+                clip_load[2 * sl + 1] -= s1 * share
+    else:
+        for c in range(cps):
+            for m in range(nsm):
+                shape = clip_shape[c, m]
+                for sl in range(ns):
+                    clip_load[sl * cps + c] -= shape * slab_combined[m * ns + sl]
     # The clips lie symmetrically about l/2, where phi_k(l - x) = sign_k phi_k(x) (sign +1 for odd and -1 for
     # even sine mode numbers; the ring: +1 for phi_0 and the cosines, -1 for the sines; modes.rail_mirror_signs).
-    # With the modes split by that sign (columns [0, ne) mirror-even, [ne, nr) mirror-odd), clip i and its
+    # With the modes split by that sign (rows [0, ne) mirror-even, [ne, nr) mirror-odd), clip i and its
     # mirror i' share one row of phi: with a = row_even . combined_even and b = row_odd . combined_odd, the
     # rail's share at i is a + b and at i' is a - b; back onto the modes, -(F_i + F_i') row_even and
     # -(F_i - F_i') row_odd.  Each entry of the half table is one multiply-add each way: half the work of
     # pairing the rows alone (the first two butterflies of the sine transform the table is).  A degraded clip's
     # force is the healthy one times its stiffness factor (fault_data[:n_clips]), applied before the way back.
-    ne = d.n_mirror_even
-    n_pairs = n_clips // 2
-    _table_times(table, 0, ne, combined, even_part)
-    _table_times(table, ne, nr, combined, odd_part)
-    for i in range(rows):
-        a, b = even_part[i], odd_part[i]
-        if i < n_pairs:
-            mirror = n_clips - 1 - i
-            near = clip_load[i] + a + b
-            far = clip_load[mirror] + a - b
-            if faulted:
-                near *= scale[i]
-                far *= scale[mirror]
-            clip_load[i] = near
-            clip_load[mirror] = far
-            even_part[i] = near + far
-            odd_part[i] = near - far
-        else:  # the middle clip (odd count) is its own mirror
-            near = clip_load[i] + a + b
-            if faulted:
-                near *= scale[i]
-            clip_load[i] = near
-            even_part[i] = near
-            odd_part[i] = near
-    _table_transposed_times(table, 0, ne, even_part, rail_from_clips)
-    _table_transposed_times(table, ne, nr, odd_part, rail_from_clips)
+    # On the ring every mode is also +-itself under the half shift, and _quad_coupling uses it as well.
+    if pair_table.shape[0] < nr:  # the ring's quad modes (TrackModel.kernel_data)
+        _quad_coupling(quad_table, quad_classes, combined, clip_load, quad_part, rail_from_clips, faulted, scale)
+    else:
+        ne = d.n_pair_even
+        n_pairs = n_clips // 2
+        _table_times(pair_table, 0, ne, combined, even_part)
+        _table_times(pair_table, ne, nr, combined, odd_part)
+        for i in range(rows):
+            a, b = even_part[i], odd_part[i]
+            if i < n_pairs:
+                mirror = n_clips - 1 - i
+                near = clip_load[i] + a + b
+                far = clip_load[mirror] + a - b
+                if faulted:
+                    near *= scale[i]
+                    far *= scale[mirror]
+                clip_load[i] = near
+                clip_load[mirror] = far
+                even_part[i] = near + far
+                odd_part[i] = near - far
+            else:  # the middle clip (odd count) is its own mirror
+                near = clip_load[i] + a + b
+                if faulted:
+                    near *= scale[i]
+                clip_load[i] = near
+                even_part[i] = near
+                odd_part[i] = near
+        _table_transposed_times(pair_table, 0, ne, even_part, rail_from_clips)
+        _table_transposed_times(pair_table, ne, nr, odd_part, rail_from_clips)
     if faulted and d.n_mixed_clips > 0:
         clip_damping_corrections(d, dq, dslab, clip_load, rail_from_clips)
     for c in range(nr):
         force_on[order[c]] = rail_from_clips[c]
-    for c in range(cps):
+    if cps == 2:  # as above; each slab mode takes its first clip's force, then its second's
         for m in range(nsm):
-            shape = clip_shape[c, m]
+            s0, s1 = clip_shape[0, m], clip_shape[1, m]
             for sl in range(ns):
-                force_on[nr + m * ns + sl] += shape * clip_load[sl * cps + c]
+                j = nr + m * ns + sl
+                force_on[j] = (force_on[j] + s0 * clip_load[2 * sl]) + s1 * clip_load[2 * sl + 1]
+    else:
+        for c in range(cps):
+            for m in range(nsm):
+                shape = clip_shape[c, m]
+                for sl in range(ns):
+                    force_on[nr + m * ns + sl] += shape * clip_load[sl * cps + c]
 
     # Slab bearings: F_sf from slab to subgrade (eq. 4), -F X on the slab (eq. 6).
-    bps = bearing_shape.shape[0] if ns > 0 else 0
-    for b in range(bps):
-        z_slab[:] = 0.0
-        v_slab[:] = 0.0
+    if bps == 2:  # two bearings a slab (every preset): both in one pass along the slabs, the same sums as below
+        for sl in range(ns):
+            z_slab[sl] = 0.0
+            v_slab[sl] = 0.0
+            z_other[sl] = 0.0
+            v_other[sl] = 0.0
         for m in range(nsm):
-            shape = bearing_shape[b, m]
+            s0, s1 = bearing_shape[0, m], bearing_shape[1, m]
             for sl in range(ns):
-                z_slab[sl] += shape * slab[m * ns + sl]
-                v_slab[sl] += shape * dslab[m * ns + sl]
+                a, da = slab[m * ns + sl], dslab[m * ns + sl]
+                z_slab[sl] += s0 * a
+                v_slab[sl] += s0 * da
+                z_other[sl] += s1 * a
+                v_other[sl] += s1 * da
         if faulted:  # degraded bearings: each its own Kb, Cb (stored bearing-major, see KernelData)
-            ib = n_clips + b * ns
-            ic = ib + ns * bps
+            ib = n_clips
+            ic = ib + 2 * ns
             for sl in range(ns):
-                z_slab[sl] = bearing_force(scale[ib + sl], scale[ic + sl], z_slab[sl], v_slab[sl])
-                bearing_load[sl * bps + b] = z_slab[sl]
+                first = bearing_force(scale[ib + sl], scale[ic + sl], z_slab[sl], v_slab[sl])
+                second = bearing_force(scale[ib + ns + sl], scale[ic + ns + sl], z_other[sl], v_other[sl])
+                z_slab[sl], z_other[sl] = first, second
+                bearing_load[2 * sl] = first
+                bearing_load[2 * sl + 1] = second
         else:
             kb, cb = d.bearing_stiffness, d.bearing_damping
             for sl in range(ns):
-                z_slab[sl] = bearing_force(kb, cb, z_slab[sl], v_slab[sl])
-                bearing_load[sl * bps + b] = z_slab[sl]
+                first = bearing_force(kb, cb, z_slab[sl], v_slab[sl])
+                second = bearing_force(kb, cb, z_other[sl], v_other[sl])
+                z_slab[sl], z_other[sl] = first, second
+                bearing_load[2 * sl] = first
+                bearing_load[2 * sl + 1] = second
         for m in range(nsm):
-            shape = bearing_shape[b, m]
+            s0, s1 = bearing_shape[0, m], bearing_shape[1, m]
             for sl in range(ns):
-                force_on[nr + m * ns + sl] -= shape * z_slab[sl]
+                j = nr + m * ns + sl
+                force_on[j] = (force_on[j] - s0 * z_slab[sl]) - s1 * z_other[sl]
+    else:
+        for b in range(bps):
+            z_slab[:] = 0.0
+            v_slab[:] = 0.0
+            for m in range(nsm):
+                shape = bearing_shape[b, m]
+                for sl in range(ns):
+                    z_slab[sl] += shape * slab[m * ns + sl]
+                    v_slab[sl] += shape * dslab[m * ns + sl]
+            if faulted:  # degraded bearings: each its own Kb, Cb (stored bearing-major, see KernelData)
+                ib = n_clips + b * ns
+                ic = ib + ns * bps
+                for sl in range(ns):
+                    z_slab[sl] = bearing_force(scale[ib + sl], scale[ic + sl], z_slab[sl], v_slab[sl])
+                    bearing_load[sl * bps + b] = z_slab[sl]
+            else:
+                kb, cb = d.bearing_stiffness, d.bearing_damping
+                for sl in range(ns):
+                    z_slab[sl] = bearing_force(kb, cb, z_slab[sl], v_slab[sl])
+                    bearing_load[sl * bps + b] = z_slab[sl]
+            for m in range(nsm):
+                shape = bearing_shape[b, m]
+                for sl in range(ns):
+                    force_on[nr + m * ns + sl] -= shape * z_slab[sl]
 
     # Wheels, track side: the rail under each wheel (eq. 2).  Off the rail a wheel rests on rigid ground.
     at_x = wheels[0:nw]
@@ -373,7 +477,7 @@ def fold_extremes(peaks, scratch, rates, y, rail_probes, rate_index, d, t):
     nc = d.n_clips
     nb = ns * d.bearing_shape.shape[0] if ns > 0 else 0
     nw = d.wheel_offsets.shape[0]
-    clip0, wheels, bearing0 = scratch_offsets(nr, ns, d.slab_omega2.shape[0], nc, d.clip_phi_split.shape[1], nw)
+    clip0, wheels, bearing0 = scratch_offsets(nr, ns, d.slab_omega2.shape[0], nc, nw)
     for i in range(nc):
         _fold(peaks, i, scratch[clip0 + i], t)
     for i in range(nb):

@@ -26,11 +26,19 @@ class KernelData(NamedTuple):
     slab_inv_mass: float  # 1 / M_s, eq. 6
     n_slabs: int
     n_clips: int
-    # The clips' rail mode table split by mirror parity (see kernel.rhs): row c is rail mode rail_mode_order[c]; the
-    # first n_mirror_even rows are the modes with phi_k(l - x) = +phi_k(x), the rest those with -phi_k(x).
-    clip_phi_split: np.ndarray  # (nr, ceil(nc / 2)) phi at the first half of the clips, rows in rail_mode_order
-    rail_mode_order: np.ndarray  # (nr,) int64: mirror-even modes, then mirror-odd (modes.rail_mirror_signs)
-    n_mirror_even: int
+    # The clips' rail mode tables, split by symmetry (see kernel.rhs); row c of either is rail mode
+    # rail_mode_order[c].  Either every mode is a "pair" mode: phi at the first half of the clips, first the
+    # n_pair_even modes with phi_k(l - x) = +phi_k(x), then those with -phi_k(x) (the quad table is (0, 0)); or,
+    # on the ring when its clips come in fours, every mode is a "quad" mode, +-itself under the half shift
+    # x -> x + L/2 too (modes.rail_shift_signs): phi at the first quarter of the clips, in four classes by
+    # (mirror sign, shift sign) = (+, +), (+, -), (-, +), (-, -), rows quad_classes[i] to quad_classes[i + 1]
+    # (the pair table then has no rows).  TrackModel.kernel_data says why the sine basis keeps pairs only.
+    clip_phi_pair: np.ndarray  # (pair modes, ceil(nc / 2)), rows in rail_mode_order
+    clip_phi_quad: np.ndarray  # (quad modes, nc / 4), rows in rail_mode_order after the pair modes
+    rail_mode_order: np.ndarray  # (nr,) int64: row c of the tables is rail mode rail_mode_order[c]
+    n_pair_even: int
+    quad_classes: np.ndarray  # (5,) int64: where each quad class starts in clip_phi_quad's rows, and its end
+    clip_phi: np.ndarray  # (nc, nr) phi_k at every clip in mode order (the mixed-damping correction's table)
     clip_shape: np.ndarray  # (clips per slab, mns) X_m at each clip of a slab (same on every slab)
     clip_stiffness: float  # Kp, N/m
     clip_damping: float  # Cp, N s/m

@@ -71,6 +71,19 @@ def rail_mirror_signs(n_modes: int, periodic: bool = False) -> np.ndarray:
     return signs
 
 
+def rail_shift_signs(n_modes: int, periodic: bool = False) -> np.ndarray:
+    """Return ``phi_k(x + l/2) / phi_k(x)`` where it is the same for every x, else 0.
+
+    Sine modes: ``sin(k pi (x + l/2) / l) = (-1)^(k/2) sin(k pi x / l)`` for even k; for odd k the shift turns
+    the sine into a cosine (0).  Periodic: every mode of wavenumber ``2 n pi / L`` takes ``(-1)^n`` (phi_0: +1).
+    """
+    if periodic:
+        n = (np.arange(n_modes) + 1) // 2
+        return np.where(n % 2 == 0, 1.0, -1.0)
+    k = np.arange(1, n_modes + 1)
+    return np.where(k % 2 == 1, 0.0, np.where(k % 4 == 0, 1.0, -1.0))
+
+
 def rail_omega_squared(
     youngs_modulus: float, second_moment: float, mass_per_length: float, length: float, n_modes: int,
     periodic: bool = False,

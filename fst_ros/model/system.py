@@ -135,7 +135,7 @@ class TrackModel(LinearMatrices, WheelRailExcitation):
             self.n_dof = self.n_track_dof + dof_per_wheel * self.n_wheels
         #: Length of the kernel's scratch vector (see kernel.rhs) (generalised forces, combined modes, clip loads, ...).
         self.n_scratch = (2 * self.n_track_dof + self.n_rail_modes + len(self.clip_x) + 2 * ((len(self.clip_x) + 1) // 2)
-                          + 2 * self.n_slabs + 8 * self.n_wheels + len(self.bearing_x))
+                          + 4 * self.n_slabs + 8 * self.n_wheels + len(self.bearing_x) + 4 * (len(self.clip_x) // 4))
         self.rail_slice = slice(0, self.n_rail_modes)
         self.slab_slice = slice(self.n_rail_modes, self.n_track_dof)
         self.vehicle_slice = slice(self.n_track_dof, self.n_dof)
@@ -269,9 +269,25 @@ class TrackModel(LinearMatrices, WheelRailExcitation):
     def kernel_data(self) -> KernelData:
         c = self.config
         v = c.vehicle
-        # The rail modes as the clip table orders them: phi_k(l - x) = +phi_k(x) first, then -phi_k(x), each in mode order.
+        # The rail modes as the clip tables order them (KernelData, kernel.rhs): the pair modes with
+        # phi_k(l - x) = +phi_k(x), then -phi_k(x); then the quad modes by (mirror, shift) sign; each in mode order.
         sign = modes.rail_mirror_signs(self.n_rail_modes, self.rail_periodic)
-        order = np.ascontiguousarray(np.concatenate([np.flatnonzero(sign > 0), np.flatnonzero(sign < 0)]), dtype=np.int64)
+        shift = modes.rail_shift_signs(self.n_rail_modes, self.rail_periodic)
+        n_clips = len(self.clip_x)
+        half = n_clips // 2
+        # The quad split only when every mode takes it (the ring's Fourier basis): on the sine basis only the even
+        # modes do, and their four short passes cost what they save (benchmarks/rtf.py, docs/PERFORMANCE.md).
+        symmetric = (n_clips % 4 == 0 and n_clips > 0 and bool((shift != 0).all()) and np.allclose(
+            self.clip_x[half:] - self.clip_x[:half], 0.5 * self.length, rtol=0, atol=1e-9))
+        if not symmetric:
+            shift = np.zeros_like(shift)
+        classes = [(sign > 0) & (shift == 0), (sign < 0) & (shift == 0)]
+        classes += [(sign == m) & (shift == t) for m in (1.0, -1.0) for t in (1.0, -1.0)]
+        order = np.ascontiguousarray(np.concatenate([np.flatnonzero(c) for c in classes]), dtype=np.int64)
+        n_pair = int(classes[0].sum() + classes[1].sum())
+        quad_classes = np.ascontiguousarray(np.cumsum([0] + [int(c.sum()) for c in classes[2:]]), dtype=np.int64)
+        pair_table = self.clip_phi[: (n_clips + 1) // 2][:, order[:n_pair]].T
+        quad_table = self.clip_phi[: n_clips // 4][:, order[n_pair:]].T if n_pair < self.n_rail_modes else np.zeros((0, 0))
         return KernelData(
             rail_omega2=np.ascontiguousarray(self.rail_omega2),
             rail_inv_modal_mass=1.0 / self.rail_modal_mass,
@@ -280,9 +296,12 @@ class TrackModel(LinearMatrices, WheelRailExcitation):
             slab_inv_mass=1.0 / c.track.slab.mass,
             n_slabs=int(self.n_slabs),
             n_clips=len(self.clip_x),
-            clip_phi_split=np.ascontiguousarray(self.clip_phi[: (len(self.clip_x) + 1) // 2][:, order].T),
+            clip_phi_pair=np.ascontiguousarray(pair_table),
+            clip_phi_quad=np.ascontiguousarray(quad_table),
             rail_mode_order=order,
-            n_mirror_even=int((sign > 0).sum()),
+            n_pair_even=int(classes[0].sum()),
+            quad_classes=quad_classes,
+            clip_phi=np.ascontiguousarray(self.clip_phi),
             rail_periodic=self.rail_periodic,
             contact_flexibility=float(self.contact_flexibility),
             clip_shape=np.ascontiguousarray(self.clip_shape[: self.clips_per_slab]),
