@@ -134,8 +134,10 @@ CASES = {
 
 
 def clip_multiply_adds(model: TrackModel) -> int:
-    """Multiply-adds of one RK4 step's rail/clip coupling: rows x modes each way, 4 stages (after the rewrite)."""
-    return 4 * 2 * ((len(model.clip_x) + 1) // 2) * model.n_rail_modes
+    """Multiply-adds of one RK4 step's rail/clip coupling: each entry of the clip tables (the mirror-split half
+    table, or the ring's quarter table) once each way, 4 stages."""
+    data = model.kernel_data
+    return 4 * 2 * (data.clip_phi_pair.size + data.clip_phi_quad.size)
 
 
 def before_after(rounds: int, steps: int, commit: str) -> None:
