@@ -103,6 +103,32 @@ def test_monitoring_topics_become_sensor_series_band_charts_peaks_and_impacts(tm
     np.testing.assert_allclose(sensor_times(path, "/monitor/wheels/impacts"), [0.078, 0.079], atol=1e-9)
 
 
+def chunk_counts(path) -> dict[str, int]:
+    """Chunks per entity on sim_time, read with Rerun's chunk reader."""
+    counts: dict[str, int] = {}
+    for chunk in RrdReader(str(path)).stream():
+        if not chunk.is_static and "sim_time" in chunk.timeline_names:
+            counts[chunk.entity_path] = counts.get(chunk.entity_path, 0) + 1
+    return counts
+
+
+def test_a_full_buffer_is_sent_alone_so_each_chunk_holds_a_whole_batch(tmp_path):
+    """The SDK keeps an entry per chunk of the .rrd (for its footer) until the recording ends (msg_docs/recording.md,
+    "Memory over hours"): an entity's full buffer is sent on its own, not with every other entity's few rows, so an
+    entity has its rows / batch size chunks, rounded up (the last one sent at close)."""
+    path = tmp_path / "batches.rrd"
+    feed(path, messages(30.0))
+    verify(path)
+    rows, chunks = rrd_rows(path), chunk_counts(path)
+    assert rows["/series/contact_force"] == 1500 and rows["/monitor/sensors/acc_mid"] == 60000
+    batch = rerun_views.TrackViews.SERIES_BATCH
+    for entity in ("/series/contact_force", "/monitor/wheels/peak", "/monitor/peaks/clip"):
+        assert chunks[entity] == -(-rows[entity] // batch), (entity, chunks[entity], rows[entity])
+    batch = rerun_views.MonitorViews.SAMPLE_BATCH  # a batch is sent once it holds at least this many samples
+    for entity in ("/monitor/sensors/acc_mid", "/monitor/sensors/clip_30"):
+        assert chunks[entity] == -(-rows[entity] // batch), (entity, chunks[entity], rows[entity])
+
+
 def test_the_monitoring_panels_are_there_only_with_their_data(tmp_path):
     path = tmp_path / "plain.rrd"
     plain = (m for m in messages(0.2) if "sensors" not in m[0] and "peak" not in m[0] and "impacts" not in m[0])

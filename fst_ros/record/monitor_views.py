@@ -57,13 +57,13 @@ class Shown:
 
 class MonitorViews:
     """Monitoring messages -> entities.  ``on_new`` is called when a panel gets its first data (a new blueprint);
-    ``row(entity, t, values)`` buffers one series row and ``flush()`` sends the buffers (TrackViews' batching: one
-    ``send_columns`` per batch, not per set)."""
+    ``row(entity, t, values)`` buffers one series row and ``send(entity)`` sends that entity's buffered rows
+    (TrackViews' batching: one ``send_columns`` per batch, not per set)."""
 
     def __init__(self, rec: rr.RecordingStream, on_new: Callable[[], None],
-                 row: Callable[[str, float, np.ndarray], None], flush: Callable[[], None]) -> None:
+                 row: Callable[[str, float, np.ndarray], None], send: Callable[[str], None]) -> None:
         self.rec = rec
-        self._on_new, self._row, self._flush = on_new, row, flush
+        self._on_new, self._row, self._send = on_new, row, send
         self._sensors: list[str] = []  # with samples, in order of arrival
         self._bands: list[str] = []  # with band levels
         self._peaks: list[str] = []
@@ -75,16 +75,21 @@ class MonitorViews:
         self.impact_count = 0
         self._samples: dict[str, list[np.ndarray]] = {}  # sensor -> batches (t, value) not sent yet
 
-    #: Sensor samples buffered before one send_columns (a send per batch message costs ~1 ms on a loaded machine).
-    SAMPLE_BATCH = 4096
+    #: Sensor samples buffered before one send_columns (a send per batch message costs ~1 ms on a loaded machine;
+    #: each send is a chunk of the .rrd): 16 s of a 2 kHz sensor, 256 kB.
+    SAMPLE_BATCH = 32768
 
     def flush(self) -> None:
         """Send the buffered sensor samples (TrackViews.flush calls it)."""
-        for name, pending in self._samples.items():
-            if pending:
-                rows = np.concatenate(pending)
-                log_series(self.rec, sensor_entity(name), rows[:, 0], rows[:, 1])
-                pending.clear()
+        for name in self._samples:
+            self._send_samples(name)
+
+    def _send_samples(self, name: str) -> None:
+        pending = self._samples[name]
+        if pending:
+            rows = np.concatenate(pending)
+            log_series(self.rec, sensor_entity(name), rows[:, 0], rows[:, 1])
+            pending.clear()
 
     def shown(self) -> Shown:
         return Shown(tuple(self._sensors), tuple(self._bands), tuple(self._peaks), self._impacts)
@@ -101,7 +106,7 @@ class MonitorViews:
             pending = self._samples.setdefault(name, [])
             pending.append(rows.copy())
             if sum(len(r) for r in pending) >= self.SAMPLE_BATCH:
-                self.flush()
+                self._send_samples(name)
         elif is_bands_topic(topic):
             self._add_bands(t_s, values, dims)
         elif is_band_centres(topic):
@@ -152,7 +157,7 @@ class MonitorViews:
         kn = table / 1e3
         if kind == "wheel":  # one series per wheel; the train's length may change (live `cars`)
             if self._wheels != len(kn):
-                self._flush()  # a batch holds rows of one size
+                self._send(PEAK_ENTITY[kind])  # a batch holds rows of one size
                 self._wheels = len(kn)
                 log_peak_styling(self.rec, kind, len(kn))
             self._row(PEAK_ENTITY[kind], t_s, kn[:, 0])
@@ -173,10 +178,9 @@ class MonitorViews:
             self._impacts = True
             log_impact_styling(self.rec)
             self._on_new()
-        train, wheel, force, x, ratio, t = rows.T
-        log_series(self.rec, IMPACTS_ENTITY, t, force / 1e3)
-        for row in rows:
+        for row in rows:  # buffered like the other series: a chunk per batch, not per message
             self.impact_count += 1
+            self._row(IMPACTS_ENTITY, float(row[5]), np.asarray(row[2] / 1e3))
             self.rec.set_time(TIMELINE, duration=float(row[5]))
             self.rec.log(IMPACT_LOG_ENTITY, rr.TextLog(
                 f"train {row[0]:.0f} wheel {row[1]:.0f}: {row[2] / 1e3:.1f} kN = {row[4]:.2f} x static at x = {row[3]:.2f} m"))

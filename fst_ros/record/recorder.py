@@ -47,6 +47,12 @@ from .bag import BagWriter
 HOLD_TIMEOUT = 0.5  # s a message waits for the /clock after it before it is stamped with the latest one
 MAX_HELD_WITHOUT_CLOCK = 20_000  # messages kept until the first /clock (layouts and statuses come before it); beyond: receive time
 REORDER_WINDOW = 0.25  # s of wall time a stamped message waits, so that late arrivals are written in log-time order
+#: s of wall time between two flushes of the Rerun views (TrackViews.flush): each flush makes one chunk per entity with
+#: new rows, and the SDK keeps an entry per chunk (about 315 B) for the .rrd's footer until the recording ends. Writing
+#: only the .rrd: 10 s (about 6 chunks a minute per entity); with a viewer attached (--spawn, --connect, --serve): 0.5 s,
+#: so that the live picture follows the simulation.
+VIEWS_FLUSH_INTERVAL = 10.0
+LIVE_VIEWS_FLUSH_INTERVAL = 0.5
 
 
 @dataclass(frozen=True)
@@ -64,6 +70,12 @@ class RecorderOptions:
     @property
     def views_wanted(self) -> bool:
         return self.rrd is not None or self.spawn or self.connect is not None or self.serve
+
+    @property
+    def views_flush_interval(self) -> float:
+        """Wall time (s) between two flushes of the Rerun views: short with a live viewer, long for the .rrd alone."""
+        live = self.spawn or self.connect is not None or self.serve
+        return LIVE_VIEWS_FLUSH_INTERVAL if live else VIEWS_FLUSH_INTERVAL
 
 
 @dataclass
@@ -119,8 +131,10 @@ class RecordingSink:
         self.stream = None
         if options.views_wanted:
             try:
+                # The batcher's own tick is longer than the views' flush, which sends its rows (one chunk per entity).
                 self.stream = rerun_views.open_stream(
-                    options.rrd, spawn=options.spawn, recording_id=f"live:{options.bag.name}", connect=options.connect, serve=options.serve
+                    options.rrd, spawn=options.spawn, recording_id=f"live:{options.bag.name}", connect=options.connect, serve=options.serve,
+                    batch_seconds=2 * options.views_flush_interval,
                 )
             except BaseException:
                 self.bag.close()
@@ -184,6 +198,7 @@ class RecordingSink:
     # -- thread ------------------------------------------------------------------------------
     def _run(self) -> None:
         last_views_flush = time.monotonic()
+        views_interval = self.options.views_flush_interval
         try:
             while True:
                 try:
@@ -203,7 +218,7 @@ class RecordingSink:
                         self._stamped(held.topic, held.data, held.receive_ns, held.sent_ns)
                 self._drain(queued_before=now - REORDER_WINDOW)
                 self.bag.flush_if_due()
-                if self.views is not None and now - last_views_flush > 0.5:
+                if self.views is not None and now - last_views_flush > views_interval:
                     self.views.flush()
                     last_views_flush = now
             self._release(everything=True)

@@ -109,8 +109,12 @@ def open_stream(
     *,
     connect: str | None = None,
     serve: bool = False,
+    batch_seconds: float | None = None,
 ) -> Stream:
     """A recording stream to ``rrd`` and/or a viewer, with the live blueprint as default.
+
+    ``batch_seconds``: the SDK batcher's tick (default: rerun's, 0.2 s), the longest a row logged with
+    ``rec.log`` waits before it is sent as part of a chunk (:meth:`TrackViews.flush` also sends them).
 
     ``spawn``: a native viewer started here on a free loopback port; ``connect``: a running viewer
     or ``rerun --serve-grpc`` at this ``rerun+http://HOST:PORT/proxy`` URL; ``serve``: a gRPC
@@ -119,7 +123,8 @@ def open_stream(
     """
     if rrd is None and not (spawn or connect or serve):
         raise ValueError("give an .rrd path, spawn, connect or serve")
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    batcher = rr.ChunkBatcherConfig(flush_tick=batch_seconds) if batch_seconds is not None else None
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, batcher_config=batcher)
     rec.set_log_time_enabled(False)  # the only timeline is the data's simulation time
     stream = Stream(rec)
     sinks: list = [rr.FileSink(str(rrd))] if rrd is not None else []
@@ -163,8 +168,11 @@ class TrackViews:
     """
 
     MAX_PENDING = 2000  # profile frames kept while their layout is unknown
-    SERIES_BATCH = 256  # rows per send_columns batch
-    PROFILE_BATCH = 25  # profile frames per batch (1 s of simulation at the default frame interval)
+    # A full buffer is sent on its own (one chunk of its entity); flush() sends them all. Sizes: a series batch is
+    # 20 s of rows at a 50 Hz publish rate, a profile batch 5 s of simulation at the default frame interval
+    # (about 1.1 MB of float32 strips of at most MAX_PROFILE_POINTS points).
+    SERIES_BATCH = 1024  # rows per send_columns batch
+    PROFILE_BATCH = 125  # profile frames (and wheel marker frames) per batch
     CONTACT_SAMPLES = 500  # positive contact forces whose median stands for the static wheel load
 
     def __init__(self, rec: rr.RecordingStream, frame_interval: float = DEFAULT_FRAME_INTERVAL) -> None:
@@ -189,7 +197,7 @@ class TrackViews:
         self.carbody = False  # a carbody series is drawn (half cars): the panel for it is shown
         self._irregularity: tuple[np.ndarray, np.ndarray] | None = None  # (x, r) of the rail, from layout/irregularity
         #: Sensors, band levels, force peaks and impacts (monitor_views.py); a panel's first data sends a blueprint.
-        self.monitor = MonitorViews(rec, on_new=self._send_blueprint, row=self._row, flush=self.flush)
+        self.monitor = MonitorViews(rec, on_new=self._send_blueprint, row=self._row, send=self._send_series)
 
     def add(self, topic: str, t_s: float, data: Iterable[float], dims: list[tuple[str, int]] | None = None) -> None:
         """Route one message to its view; other topics are ignored.
@@ -227,7 +235,7 @@ class TrackViews:
             if values.size == 0:
                 raise OddMessageError("no values (expected one per wheel)")
             if self._n_wheels != values.size:
-                self.flush()  # a batch holds rows of one size
+                self._send_series(CONTACT_ENTITY)  # a batch holds rows of one size
                 self._n_wheels = values.size
                 log_contact_styling(self.rec, values.size)
             self._row(CONTACT_ENTITY, t_s, values / 1e3)
@@ -246,7 +254,7 @@ class TrackViews:
             carbody = values.reshape(cars, dims[1][1])[:, 0] * 1e3
             if np.isfinite(carbody).any():  # a half-car train (NaN for vehicles without a carbody)
                 if self._n_cars != carbody.size:
-                    self.flush()
+                    self._send_series(BODY_ENTITY)
                     self._n_cars = carbody.size
                     log_body_styling(self.rec, carbody.size)
                 if not self.carbody:
@@ -261,18 +269,35 @@ class TrackViews:
             self._irregularity = values[0::2].copy(), values[1::2].copy()
 
     def flush(self) -> None:
-        """Send everything buffered: profile frames, wheel markers and series rows."""
-        for kind, profile in self.profiles.items():
-            log_profiles(self.rec, kind, profile.frame_times, profile.frame_strips)
-            profile.frame_times, profile.frame_strips = [], []
+        """Send everything buffered (profile frames, wheel markers, series rows, the monitoring panels' rows)
+        and hand the SDK's batcher what it holds (rows logged with ``rec.log``, e.g. the band levels).
+
+        Every call makes a chunk of each entity with rows waiting, and the ``.rrd``'s footer keeps an entry per
+        chunk until the file closes: the live recorder calls this every few seconds, not at each message.
+        """
+        for kind in self.profiles:
+            self._send_profile(kind)
+        self._send_wheels()
+        self.monitor.flush()
+        for entity in self._series:
+            self._send_series(entity)
+        self.rec.flush(timeout_sec=0)  # start the batcher's flush, do not wait for the file
+
+    def _send_profile(self, kind: str) -> None:
+        profile = self.profiles[kind]
+        log_profiles(self.rec, kind, profile.frame_times, profile.frame_strips)
+        profile.frame_times, profile.frame_strips = [], []
+
+    def _send_wheels(self) -> None:
         log_wheels(self.rec, self._wheel_times, self._wheel_points)
         self._wheel_times, self._wheel_points = [], []
-        self.monitor.flush()
-        for entity, (times, rows) in self._series.items():
-            if times:
-                log_series(self.rec, entity, np.asarray(times), np.asarray(rows))
-                times.clear()
-                rows.clear()
+
+    def _send_series(self, entity: str) -> None:
+        times, rows = self._series.get(entity, ([], []))
+        if times:
+            log_series(self.rec, entity, np.asarray(times), np.asarray(rows))
+            times.clear()
+            rows.clear()
 
     def close(self) -> None:
         """Log frames still waiting for a layout (against their sample index), flush, send the
@@ -326,7 +351,7 @@ class TrackViews:
         profile.frame_strips.append(profile_strip(profile.x, values * scale))
         self.frames[kind] += 1
         if len(profile.frame_times) >= self.PROFILE_BATCH:
-            self.flush()
+            self._send_profile(kind)
 
     def _wheels(self, t_s: float, values: np.ndarray, dims: list[tuple[str, int]]) -> None:
         """Wheel markers from ``vehicle/state`` rows (columns named by dim[1]'s label: x, ..., z_wheel)."""
@@ -353,13 +378,15 @@ class TrackViews:
         self._next_wheels_s = t_s + self.frame_interval
         self._wheel_times.append(t_s)
         self._wheel_points.append(np.column_stack([x[on_track], z[on_track] * 1e3 * DEFLECTION_SCALE]).astype(np.float32))
+        if len(self._wheel_times) >= self.PROFILE_BATCH:
+            self._send_wheels()
 
     def _row(self, entity: str, t_s: float, value: np.ndarray | float) -> None:
         times, rows = self._series.setdefault(entity, ([], []))
         times.append(t_s)
         rows.append(np.asarray(value, dtype=float))
         if len(times) >= self.SERIES_BATCH:
-            self.flush()
+            self._send_series(entity)
 
 
 def _midpoint(kind: str, x: np.ndarray, values: np.ndarray) -> float:
