@@ -366,9 +366,9 @@ def _use_system_arrow_pool() -> None:
     """Make the C library's allocator pyarrow's default memory pool (the arrays the Rerun SDK builds for each send).
 
     pyarrow's default pool is mimalloc: the recorder's views build their arrays on the writer thread and the SDK's
-    own threads free them, and with it the recorder's RSS kept growing after warm-up in 5-minute 50 Hz soaks
-    (``benchmarks/record.py --rates 50 --soak-minutes 5``: +3.7 MiB/min); with the system pool +1.5 MiB/min
-    (msg_docs/recording.md, "Memory over hours").
+    own threads free them, and over 5-minute 50 Hz soaks the recorder's RSS kept growing +3.7 and +5.1 MiB/min
+    after warm-up with it; with the system pool +0.12 MiB/min (``ARROW_DEFAULT_MEMORY_POOL=system``) and +0.35 (set
+    here; RSS within 201.7-204.6 MiB from 30 s to 300 s) (msg_docs/recording.md, "Memory over hours").
     """
     import pyarrow as pa
 
