@@ -253,6 +253,13 @@ def test_live_bag_has_documented_topics_and_the_values_received(ros_env, venv_bi
     assert {"fst_sim: simulation", "fst_recorder"} <= set(stamps), stamps.keys()
     for name, values in stamps.items():
         assert all(0 <= v <= clocks[-1] + 10**9 for v in values), (name, values)  # never wall-clock time (~1.8e18 ns)
+    # In the bag's order the header stamps never go back (the recorder's statuses are written at the /clock they
+    # carry), and each of the recorder's statuses is there once (not again from its own /diagnostics subscription).
+    order = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in messages["/diagnostics"]]
+    assert order == sorted(order), order
+    own = [(t, {kv.key: kv.value for kv in s.values}["messages written"]) for t, m in messages["/diagnostics"]
+           for s in m.status if s.name == "fst_recorder"]
+    assert len(set(own)) == len(own), own
 
     # Rerun's own check of the file: nothing on any topic but the PointCloud2 views, whose rows its
     # decoder reports as unordered chunks in any bag (the same report for the same messages written by rosbags).

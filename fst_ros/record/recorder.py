@@ -12,7 +12,9 @@ the publisher's send time (the source timestamp, wall clock), as rosbag2's MCAP 
 log time is a non-decreasing function of it, so the two timelines order a topic's messages alike.
 Messages before the first ``/clock`` wait for it (and get
 its time); in a recording without any ``/clock`` the receive time is the log time.
-Stamped messages wait :data:`REORDER_WINDOW` s and are written in log-time order.
+Stamped messages wait :data:`REORDER_WINDOW` s and are written in log-time order. The recorder's own
+statuses (:meth:`RecordingSink.put_own`) are written at the latest ``/clock`` handed over before them,
+the one whose simulation time they carry as their header stamp.
 
 Runs: when ``/clock`` goes back (``fst_sim`` restarted), a new run begins; its log times are its
 simulation times plus a run offset that puts its first ``/clock`` one clock period after the last
@@ -174,16 +176,20 @@ class RecordingSink:
     def add_topic(self, topic: str, msgtype: str, msg_class: type, qos: list[dict], definition: str) -> None:
         self.queue.put(("topic", topic, msgtype, msg_class, qos, definition))
 
-    @property
-    def simulation_time_ns(self) -> int:
-        """The simulation time of the latest ``/clock`` recorded (0 before the first): the stamp of
-        the recorder's own statuses, so that ``/diagnostics`` has one time base in the bag."""
-        clocks = self._clocks
-        return clocks[-1][1] if clocks else 0
-
     def put(self, topic: str, data: bytes, source_ns: int, receive_ns: int) -> None:
         """Called from the executor's callbacks: only hands the message over."""
         self.queue.put((topic, data, source_ns, receive_ns))
+
+    def put_own(self, topic: str, data: bytes, sent_ns: int) -> None:
+        """A message the recorder publishes itself (its status on ``/diagnostics``), handed over by the thread
+        that runs the subscriptions' callbacks, right after it is published.
+
+        It is written at the log time of the latest ``/clock`` handed over before it: the writer thread takes
+        the queue in order, so that is the ``/clock`` the publisher last received when it stamped the message
+        (its header stamp is that clock's simulation time), however far the writer thread lags behind. It
+        follows the messages already stamped with that time. Nothing is written before the topic is added.
+        """
+        self.queue.put(("own", topic, data, sent_ns))
 
     def close(self) -> None:
         """Stop the thread after it has written everything queued, then finalise both files.
@@ -245,6 +251,15 @@ class RecordingSink:
             _, topic, msgtype, msg_class, qos, definition = item
             self.bag.add_topic(topic, msgtype, qos, definition=definition)
             self._types[topic] = msg_class
+            return
+        if item[0] == "own":
+            _, topic, data, sent_ns = item
+            if topic not in self._types:
+                return
+            if self._clocks:
+                self._stamped(topic, data, self._clocks[-1][1], sent_ns)
+            else:  # no /clock usable yet (the publisher's was not a Clock): it waits for one, as a received message
+                self._held.append(_Held(topic, data, sent_ns, sent_ns, time.monotonic()))
             return
         topic, data, source_ns, receive_ns = item
         if topic != topics.CLOCK:

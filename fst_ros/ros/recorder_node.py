@@ -34,6 +34,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from datetime import datetime
 from pathlib import Path
 
@@ -68,6 +69,8 @@ def _make_node_class():
     from rclpy.clock import Clock, ClockType
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message, serialize_message
+    from rosgraph_msgs.msg import Clock as ClockMsg
 
     class Recorder(Node):
         """Discovers the simulator's topics and hands every message to a :class:`RecordingSink`."""
@@ -79,6 +82,12 @@ def _make_node_class():
             self._recorded: dict[str, object] = {}
             self._steady = Clock(clock_type=ClockType.STEADY_TIME)
             self._diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+            self._clock_data: bytes | None = None  # the latest /clock received (serialised)
+            self._clock_stamp = (0, 0)  # (sec, nanosec) of the latest one that decoded
+            #: The recorder's statuses as published: their copies coming back through the /diagnostics subscription are
+            #: not recorded again (the sink writes each once, see publish_status). Bounded: without a subscription yet,
+            #: none come back.
+            self._own_sent: deque[bytes] = deque(maxlen=16)
             self._discover()
             self._timer = self.create_timer(DISCOVERY_PERIOD, self._discover, clock=self._steady)
             self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD, self.publish_status, clock=self._steady)
@@ -125,7 +134,18 @@ def _make_node_class():
             def on_message(data: bytes, info: dict, topic: str = topic) -> None:
                 put(topic, data, info["source_timestamp"], time.time_ns())
 
-            self._recorded[topic] = self.create_subscription(msg_class, topic, on_message, qos, raw=True)
+            def on_clock(data: bytes, info: dict) -> None:
+                put(topics.CLOCK, data, info["source_timestamp"], time.time_ns())
+                self._clock_data = data  # decoded when a status is stamped with it
+
+            def on_diagnostics(data: bytes, info: dict) -> None:
+                if data in self._own_sent:  # the recorder's own status: the sink has it already (put_own)
+                    self._own_sent.remove(data)
+                    return
+                put(topics.DIAGNOSTICS, data, info["source_timestamp"], time.time_ns())
+
+            callback = {topics.CLOCK: on_clock, topics.DIAGNOSTICS: on_diagnostics}.get(topic, on_message)
+            self._recorded[topic] = self.create_subscription(msg_class, topic, callback, qos, raw=True)
             self.get_logger().info(f"recording {topic} [{msgtype}]")
 
         def report_skip(self, topic: str, reason: str, count: int) -> None:
@@ -160,10 +180,25 @@ def _make_node_class():
                 values.append(("rerun", sink.stream.describe()))
             status.values = [KeyValue(key=k, value=v) for k, v in values]
             array = DiagnosticArray(status=[status])
-            # Simulation time, as fst_sim stamps its own statuses (one time base per topic).
-            sim_ns = sink.simulation_time_ns
-            array.header.stamp.sec, array.header.stamp.nanosec = divmod(sim_ns, 1_000_000_000)
-            self._diagnostics.publish(array)
+            # Stamped in simulation time, as fst_sim stamps its statuses (one time base on the topic): the latest /clock
+            # received. It is written to the bag at that clock's log time (put_own), so that the topic's header stamps
+            # keep their order there. Before the first /clock it has no simulation time (stamp 0) and is not recorded.
+            clocked = self._clock_data is not None and self._decode_clock()
+            array.header.stamp.sec, array.header.stamp.nanosec = self._clock_stamp
+            data = serialize_message(array)
+            self._own_sent.append(data)
+            self._diagnostics.publish(data)
+            if clocked:
+                sink.put_own(topics.DIAGNOSTICS, data, time.time_ns())
+
+        def _decode_clock(self) -> bool:
+            """Decode the latest /clock received into ``_clock_stamp``; False if it is not a Clock (the sink skips it too)."""
+            try:
+                clock = deserialize_message(self._clock_data, ClockMsg).clock
+            except Exception:  # noqa: BLE001 - foreign bytes on /clock
+                return False
+            self._clock_stamp = (clock.sec, clock.nanosec)
+            return True
 
     return Recorder
 
