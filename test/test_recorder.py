@@ -584,14 +584,17 @@ def test_recording_across_a_sim_node_restart_keeps_both_runs_on_one_timeline(ros
                 record_for(listener, 1.0)
                 first.kill()
                 first.wait(timeout=WAIT)
-                run1 = list(listener.clock_ns)
+                killed_at = len(listener.clock_ns)
                 with process(sim_args, ros_env, tmp_path / "sim2.log"):
-                    listener.wait(lambda: len(listener.clock_ns) > len(run1) + 2 * PUBLISH_RATE, "2 s of the second run", timeout=3 * WAIT)
+                    listener.wait(lambda: len(listener.clock_ns) > killed_at + 2 * PUBLISH_RATE, "2 s of the second run", timeout=3 * WAIT)
                     time.sleep(0.5)  # the recorder's reorder window: what the listener has, the recorder has written
                     assert stop(rec, signal.SIGINT) == 0
-                run2 = listener.clock_ns[len(run1):]
     finally:
         listener.close()
+    # The test's own runs: where its /clock goes back (a last clock of run 1 may arrive after the kill returned).
+    heard = list(listener.clock_ns)
+    (restart,) = [i for i in range(1, len(heard)) if heard[i] < heard[i - 1]]
+    run1, run2 = heard[:restart], heard[restart:]
     assert_file_order_and_rosbag2_record(bag)
     conns, messages = read_bag(bag)
     clocks = [(stamp, msg.clock.sec * 10**9 + msg.clock.nanosec) for stamp, msg in messages["/clock"]]
@@ -610,8 +613,12 @@ def test_recording_across_a_sim_node_restart_keeps_both_runs_on_one_timeline(ros
     recorded2 = [sim for _, sim in clocks[split:]]
     # Run 2 from the moment the recorder's subscription matched the new publisher (volatile: what the new node sent
     # before that is nobody's to record; a few ticks on a quiet machine, more on a loaded one), then without a gap.
-    start2 = run2.index(recorded2[0])
-    assert recorded2 == run2[start2:start2 + len(recorded2)] and len(recorded2) >= PUBLISH_RATE // 2, "run 2 without a gap"
+    # The test's subscription matches on its own, before or after the recorder's: compared from the later of the two.
+    both = max(recorded2[0], run2[0])  # /clock increases within a run
+    assert both in recorded2 and both in run2, ("run 2's first clocks", recorded2[:3], run2[:3])
+    start_rec, start2 = recorded2.index(both), run2.index(both)
+    assert recorded2[start_rec:] == run2[start2:start2 + len(recorded2) - start_rec], "run 2 without a gap"
+    assert len(recorded2) - start_rec >= PUBLISH_RATE // 2
     # Every profile's log time is its simulation time + its run's offset: on its run's clock grid.
     run_of = lambda stamp: 1 if stamp >= clocks[split][0] else 0  # noqa: E731
     grids = [{sim for _, sim in clocks[:split]}, set(recorded2)]
