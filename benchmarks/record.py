@@ -1,6 +1,6 @@
 """Benchmark: recorder_node at a high publish rate, and fst-replay speed.
 
-    .venv/bin/python benchmarks/record.py [--rates 50,200] [--seconds 10] [--domain 85] [--no-rrd]
+    .venv/bin/python benchmarks/record.py [--rates 50,200] [--seconds 10] [--domain 85] [--no-rrd] [--no-replay]
                                           [--sim-param NAME:=VALUE ...] [--soak-minutes N]
 
 For each rate, one after the other in one run: starts sim_node (all topics at that rate) and
@@ -80,6 +80,8 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--domain", default="85")
     parser.add_argument("--no-rrd", action="store_true")
+    parser.add_argument("--no-replay", action="store_true",
+                        help="skip the replay of the bag (a soak's bag takes longer to replay than it took to record)")
     parser.add_argument("--soak-minutes", type=float, default=None,
                         help="record this many minutes (instead of --seconds) and report the RSS slopes of both processes")
     parser.add_argument(
@@ -136,6 +138,7 @@ def measure(rate: float, args: argparse.Namespace) -> dict:
                 break
             time.sleep(min(RSS_PERIOD, max(0.0, end - time.monotonic())))
         cpu1, wall1, n1, epoch1 = cpu_seconds(rec.pid), time.monotonic(), len(clocks), time.time_ns()
+        print_rss(rss, rate, wall1 - wall0, args.no_rrd)  # at once: reading the bag back and replaying it take a while
         rec.send_signal(signal.SIGINT)
         rec.wait(timeout=60)
     finally:
@@ -178,11 +181,14 @@ def measure(rate: float, args: argparse.Namespace) -> dict:
     in_window = sum(epoch0 <= m.publish_time <= epoch1 for m in records)
     ordered = all(b.log_time >= a.log_time for a, b in zip(records, records[1:], strict=False))
 
-    from fst_ros.record.replay import replay
+    replay_wall = replay_speed = float("nan")
+    if not args.no_replay:
+        from fst_ros.record.replay import replay
 
-    tic = time.perf_counter()
-    result = replay(bag, tmp / "replayed.rrd")
-    replay_wall = time.perf_counter() - tic
+        tic = time.perf_counter()
+        result = replay(bag, tmp / "replayed.rrd")
+        replay_wall = time.perf_counter() - tic
+        replay_speed = result.sim_seconds / replay_wall
 
     report = {
         "publish_rate_hz": rate,
@@ -198,7 +204,7 @@ def measure(rate: float, args: argparse.Namespace) -> dict:
         "bag_bytes": size,
         "bag_mb_per_simulated_minute": size / sim_span * 60 / 1e6 if sim_span else 0.0,
         "replay_wall_s": replay_wall,
-        "replay_speed_sim_s_per_wall_s": result.sim_seconds / replay_wall,
+        "replay_speed_sim_s_per_wall_s": replay_speed,
         "log_times_non_decreasing": ordered,
         "rss_mib_first_last": {name: (samples[0][1], samples[-1][1]) for name, samples in rss.items()},
         "rss_slope_mib_per_min": {name: slope_per_minute(samples) for name, samples in rss.items()},
@@ -208,13 +214,19 @@ def measure(rate: float, args: argparse.Namespace) -> dict:
         "rss_samples_s_mib": rss,
     }
     print(json.dumps(report), file=sys.stderr, flush=True)
-    slopes, ends = report["rss_slope_mib_per_min"], report["rss_mib_first_last"]
-    print(f"RSS over {wall / 60:.1f} min at {rate:g} Hz ({'with' if report['rrd'] else 'without'} the .rrd): recorder "
+    print_rss(rss, rate, wall, args.no_rrd)
+    return report
+
+
+def print_rss(rss: dict[str, list[tuple[float, float]]], rate: float, wall: float, no_rrd: bool) -> None:
+    """One line: each process's RSS slope over the whole interval and after WARM_UP, and its first and last sample."""
+    slopes = {name: slope_per_minute(samples) for name, samples in rss.items()}
+    warm = {name: slope_per_minute([(t, m) for t, m in samples if t >= WARM_UP]) for name, samples in rss.items()}
+    ends = {name: (samples[0][1], samples[-1][1]) for name, samples in rss.items()}
+    print(f"RSS over {wall / 60:.1f} min at {rate:g} Hz ({'without' if no_rrd else 'with'} the .rrd): recorder "
           f"{slopes['recorder']:+.3f} MiB/min ({ends['recorder'][0]:.1f} -> {ends['recorder'][1]:.1f} MiB), sim_node "
           f"{slopes['sim_node']:+.3f} MiB/min ({ends['sim_node'][0]:.1f} -> {ends['sim_node'][1]:.1f} MiB); after the first "
-          f"{WARM_UP:g} s: recorder {report['rss_slope_after_warm_up_mib_per_min']['recorder']:+.3f}, sim_node "
-          f"{report['rss_slope_after_warm_up_mib_per_min']['sim_node']:+.3f} MiB/min", file=sys.stderr, flush=True)
-    return report
+          f"{WARM_UP:g} s: recorder {warm['recorder']:+.3f}, sim_node {warm['sim_node']:+.3f} MiB/min", file=sys.stderr, flush=True)
 
 
 if __name__ == "__main__":
