@@ -55,6 +55,10 @@ REORDER_WINDOW = 0.25  # s of wall time a stamped message waits, so that late ar
 #: so that the live picture follows the simulation.
 VIEWS_FLUSH_INTERVAL = 10.0
 LIVE_VIEWS_FLUSH_INTERVAL = 0.5
+#: Bytes of messages after which a bag chunk closes before its --flush-interval: larger than a second of fst_sim at
+#: 50 Hz (3.5 MB), so that the flush closes the chunks. The bag's summary keeps an index record per chunk (77 B and 10 B
+#: per topic in it) in memory until the bag closes: 0.014 MiB/min in a 45-minute 50 Hz soak, 0.053 with 1 MiB chunks.
+BAG_CHUNK_SIZE = 8 << 20
 
 
 @dataclass(frozen=True)
@@ -125,7 +129,8 @@ class RecordingSink:
             _claim_new_file(options.rrd)  # fails (nothing created) if it exists or cannot be written
             self._rrd_claimed = True
         try:
-            self.bag = BagWriter(options.bag, flush_interval=options.flush_interval, custom_data={"log_time": "simulation time (/clock)"})
+            self.bag = BagWriter(options.bag, flush_interval=options.flush_interval, chunk_size=BAG_CHUNK_SIZE,
+                                 custom_data={"log_time": "simulation time (/clock)"})
         except BaseException:
             self._release_rrd()
             raise
@@ -382,8 +387,9 @@ def _use_system_arrow_pool() -> None:
 
     pyarrow's default pool is mimalloc: the recorder's views build their arrays on the writer thread and the SDK's
     own threads free them, and over 5-minute 50 Hz soaks the recorder's RSS kept growing +3.7 and +5.1 MiB/min
-    after warm-up with it; with the system pool +0.12 MiB/min (``ARROW_DEFAULT_MEMORY_POOL=system``) and +0.35 (set
-    here; RSS within 201.7-204.6 MiB from 30 s to 300 s) (msg_docs/recording.md, "Memory over hours").
+    after warm-up with it; with the system pool +0.35 (set here). ``ARROW_DEFAULT_MEMORY_POOL=system`` set before
+    pyarrow loads (Arrow's C++ default pool as well) was not measurably better in paired 10-minute runs
+    (msg_docs/recording.md, "Memory over hours").
     """
     import pyarrow as pa
 
