@@ -12,7 +12,9 @@ the publisher's send time (the source timestamp, wall clock), as rosbag2's MCAP 
 log time is a non-decreasing function of it, so the two timelines order a topic's messages alike.
 Messages before the first ``/clock`` wait for it (and get
 its time); in a recording without any ``/clock`` the receive time is the log time.
-Stamped messages wait :data:`REORDER_WINDOW` s and are written in log-time order.
+Stamped messages wait :data:`REORDER_WINDOW` s and are written in log-time order. The recorder's own
+statuses (:meth:`RecordingSink.put_own`) are written at the latest ``/clock`` handed over before them,
+the one whose simulation time they carry as their header stamp.
 
 Runs: when ``/clock`` goes back (``fst_sim`` restarted), a new run begins; its log times are its
 simulation times plus a run offset that puts its first ``/clock`` one clock period after the last
@@ -47,6 +49,16 @@ from .bag import BagWriter
 HOLD_TIMEOUT = 0.5  # s a message waits for the /clock after it before it is stamped with the latest one
 MAX_HELD_WITHOUT_CLOCK = 20_000  # messages kept until the first /clock (layouts and statuses come before it); beyond: receive time
 REORDER_WINDOW = 0.25  # s of wall time a stamped message waits, so that late arrivals are written in log-time order
+#: s of wall time between two flushes of the Rerun views (TrackViews.flush): each flush makes one chunk per entity with
+#: new rows, and the SDK keeps an entry per chunk (about 315 B) for the .rrd's footer until the recording ends. Writing
+#: only the .rrd: 10 s (about 6 chunks a minute per entity); with a viewer attached (--spawn, --connect, --serve): 0.5 s,
+#: so that the live picture follows the simulation.
+VIEWS_FLUSH_INTERVAL = 10.0
+LIVE_VIEWS_FLUSH_INTERVAL = 0.5
+#: Bytes of messages after which a bag chunk closes before its --flush-interval: larger than a second of fst_sim at
+#: 50 Hz (3.5 MB), so that the flush closes the chunks. The bag's summary keeps an index record per chunk (77 B and 10 B
+#: per topic in it) in memory until the bag closes: 0.014 MiB/min in a 45-minute 50 Hz soak, 0.053 with 1 MiB chunks.
+BAG_CHUNK_SIZE = 8 << 20
 
 
 @dataclass(frozen=True)
@@ -64,6 +76,12 @@ class RecorderOptions:
     @property
     def views_wanted(self) -> bool:
         return self.rrd is not None or self.spawn or self.connect is not None or self.serve
+
+    @property
+    def views_flush_interval(self) -> float:
+        """Wall time (s) between two flushes of the Rerun views: short with a live viewer, long for the .rrd alone."""
+        live = self.spawn or self.connect is not None or self.serve
+        return LIVE_VIEWS_FLUSH_INTERVAL if live else VIEWS_FLUSH_INTERVAL
 
 
 @dataclass
@@ -111,7 +129,8 @@ class RecordingSink:
             _claim_new_file(options.rrd)  # fails (nothing created) if it exists or cannot be written
             self._rrd_claimed = True
         try:
-            self.bag = BagWriter(options.bag, flush_interval=options.flush_interval, custom_data={"log_time": "simulation time (/clock)"})
+            self.bag = BagWriter(options.bag, flush_interval=options.flush_interval, chunk_size=BAG_CHUNK_SIZE,
+                                 custom_data={"log_time": "simulation time (/clock)"})
         except BaseException:
             self._release_rrd()
             raise
@@ -119,8 +138,10 @@ class RecordingSink:
         self.stream = None
         if options.views_wanted:
             try:
+                # The batcher's own tick is longer than the views' flush, which sends its rows (one chunk per entity).
                 self.stream = rerun_views.open_stream(
-                    options.rrd, spawn=options.spawn, recording_id=f"live:{options.bag.name}", connect=options.connect, serve=options.serve
+                    options.rrd, spawn=options.spawn, recording_id=f"live:{options.bag.name}", connect=options.connect, serve=options.serve,
+                    batch_seconds=2 * options.views_flush_interval,
                 )
             except BaseException:
                 self.bag.close()
@@ -160,16 +181,20 @@ class RecordingSink:
     def add_topic(self, topic: str, msgtype: str, msg_class: type, qos: list[dict], definition: str) -> None:
         self.queue.put(("topic", topic, msgtype, msg_class, qos, definition))
 
-    @property
-    def simulation_time_ns(self) -> int:
-        """The simulation time of the latest ``/clock`` recorded (0 before the first): the stamp of
-        the recorder's own statuses, so that ``/diagnostics`` has one time base in the bag."""
-        clocks = self._clocks
-        return clocks[-1][1] if clocks else 0
-
     def put(self, topic: str, data: bytes, source_ns: int, receive_ns: int) -> None:
         """Called from the executor's callbacks: only hands the message over."""
         self.queue.put((topic, data, source_ns, receive_ns))
+
+    def put_own(self, topic: str, data: bytes, sent_ns: int) -> None:
+        """A message the recorder publishes itself (its status on ``/diagnostics``), handed over by the thread
+        that runs the subscriptions' callbacks, right after it is published.
+
+        It is written at the log time of the latest ``/clock`` handed over before it: the writer thread takes
+        the queue in order, so that is the ``/clock`` the publisher last received when it stamped the message
+        (its header stamp is that clock's simulation time), however far the writer thread lags behind. It
+        follows the messages already stamped with that time. Nothing is written before the topic is added.
+        """
+        self.queue.put(("own", topic, data, sent_ns))
 
     def close(self) -> None:
         """Stop the thread after it has written everything queued, then finalise both files.
@@ -184,6 +209,7 @@ class RecordingSink:
     # -- thread ------------------------------------------------------------------------------
     def _run(self) -> None:
         last_views_flush = time.monotonic()
+        views_interval = self.options.views_flush_interval
         try:
             while True:
                 try:
@@ -203,7 +229,7 @@ class RecordingSink:
                         self._stamped(held.topic, held.data, held.receive_ns, held.sent_ns)
                 self._drain(queued_before=now - REORDER_WINDOW)
                 self.bag.flush_if_due()
-                if self.views is not None and now - last_views_flush > 0.5:
+                if self.views is not None and now - last_views_flush > views_interval:
                     self.views.flush()
                     last_views_flush = now
             self._release(everything=True)
@@ -230,6 +256,15 @@ class RecordingSink:
             _, topic, msgtype, msg_class, qos, definition = item
             self.bag.add_topic(topic, msgtype, qos, definition=definition)
             self._types[topic] = msg_class
+            return
+        if item[0] == "own":
+            _, topic, data, sent_ns = item
+            if topic not in self._types:
+                return
+            if self._clocks:
+                self._stamped(topic, data, self._clocks[-1][1], sent_ns)
+            else:  # no /clock usable yet (the publisher's was not a Clock): it waits for one, as a received message
+                self._held.append(_Held(topic, data, sent_ns, sent_ns, time.monotonic()))
             return
         topic, data, source_ns, receive_ns = item
         if topic != topics.CLOCK:
@@ -351,8 +386,9 @@ def _use_system_arrow_pool() -> None:
     """Make the C library's allocator pyarrow's default memory pool (the arrays the Rerun SDK builds for each send).
 
     pyarrow's default pool is mimalloc: the recorder's views build their arrays on the writer thread and the SDK's
-    own threads free them, and with it the recorder's RSS kept growing after warm-up in 5-minute 50 Hz soaks
-    (``benchmarks/record.py --rates 50 --soak-minutes 5``: +3.7 MiB/min); with the system pool +1.5 MiB/min
+    own threads free them, and over 5-minute 50 Hz soaks the recorder's RSS kept growing +3.7 and +5.1 MiB/min
+    after warm-up with it; with the system pool +0.35 (set here). ``ARROW_DEFAULT_MEMORY_POOL=system`` set before
+    pyarrow loads (Arrow's C++ default pool as well) was not measurably better in paired 10-minute runs
     (msg_docs/recording.md, "Memory over hours").
     """
     import pyarrow as pa
