@@ -176,7 +176,12 @@ def test_a_live_train_length_change_is_recorded_into_the_views_without_a_skip(ro
     probe = Probe(extra=("wheel/impacts",), depth=1000)
     try:
         probe.wait_ready()
-        probe.spin_until(lambda: probe.node.count_subscribers(f"{NS}/wheel/contact_force") >= 2, 120.0, "the recorder")
+        # The recorder subscribes to each topic as it discovers it: wait for the three whose rows are counted below
+        # (a loaded run had the impacts' subscription match after most of the first trains' impacts).
+        # Subscribers wanted: the recorder, and the probe on the two it subscribes to itself.
+        watched = {f"{NS}/wheel/contact_force": 2, f"{NS}/wheel/impacts": 2, f"{NS}/sensors/acc_mid": 1}
+        probe.spin_until(lambda: all(probe.node.count_subscribers(t) >= n for t, n in watched.items()), 120.0,
+                         "the recorder")
         probe.spin_for(1.0)
         assert probe.set_parameter("cars", 2.0)[0]
         sizes = lambda: [len(m.data) for _, m in probe.history["wheel/contact_force"]]  # noqa: E731
