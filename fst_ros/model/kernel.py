@@ -117,24 +117,8 @@ def _quad_coupling(table, classes, combined, clip_load, part, rail_from_clips, f
     n_clips = clip_load.shape[0]
     quarter = n_clips // 4
     half = n_clips // 2
-    # The passes of _table_times and _table_transposed_times, written out here for the four classes: four calls
-    # each way with their slices cost 0.15 us of 1.05 (line_fst's 85 x 48, the passes alone); the helpers
-    # inlined with offsets instead made line_fst's right-hand side 1.4 us slower (measured side by side).
-    for i in range(4 * quarter):
-        part[i] = 0.0
-    for cl in range(4):
-        o = cl * quarter
-        c, last = classes[cl], classes[cl + 1]
-        while c + 1 < last:
-            col_a, col_b = table[c], table[c + 1]
-            w_a, w_b = combined[c], combined[c + 1]
-            for i in range(quarter):
-                part[o + i] += col_a[i] * w_a + col_b[i] * w_b
-            c += 2
-        if c < last:
-            col_a, w_a = table[c], combined[c]
-            for i in range(quarter):
-                part[o + i] += col_a[i] * w_a
+    for c in range(4):
+        _table_times(table, classes[c], classes[c + 1], combined, part[c * quarter : (c + 1) * quarter])
     for i in range(quarter):
         j = half - 1 - i  # MS i
         mi = n_clips - 1 - i  # M i
@@ -158,25 +142,9 @@ def _quad_coupling(table, classes, combined, clip_load, part, rail_from_clips, f
         part[quarter + i] = (f_i + f_mi) - (f_si + f_j)
         part[2 * quarter + i] = (f_i - f_mi) + (f_si - f_j)
         part[3 * quarter + i] = (f_i - f_mi) - (f_si - f_j)
-    for cl in range(4):
-        o = cl * quarter
-        c, last = classes[cl], classes[cl + 1]
-        while c + 1 < last:
-            col_a, col_b = table[c], table[c + 1]
-            acc_a = 0.0
-            acc_b = 0.0
-            for i in range(quarter):
-                acc_a += col_a[i] * part[o + i]
-                acc_b += col_b[i] * part[o + i]
-            rail_from_clips[c] -= acc_a
-            rail_from_clips[c + 1] -= acc_b
-            c += 2
-        if c < last:
-            col_a = table[c]
-            acc_a = 0.0
-            for i in range(quarter):
-                acc_a += col_a[i] * part[o + i]
-            rail_from_clips[c] -= acc_a
+    for c in range(4):
+        _table_transposed_times(table, classes[c], classes[c + 1], part[c * quarter : (c + 1) * quarter],
+                                rail_from_clips)
 
 
 @njit(cache=True, fastmath=True)
