@@ -27,7 +27,7 @@ from fst_ros.model.system import TrackModel
 #: rewrite, in a history that was recommitted since; that commit is no longer in this repository.)
 BEFORE = "HEAD"
 ROOT = Path(__file__).resolve().parents[1]
-_PARTS = ("kernel_data", "wheel_kernel", "kernel")  # in import order
+_PARTS = ("kernel_data", "wheel_kernel", "clip_kernel", "kernel")  # in import order
 
 
 #: ``load(WORK_TREE)``: the work tree's kernel, loaded the same way as a commit's, so that the two sides of a
@@ -51,8 +51,12 @@ def load(commit: str = BEFORE):
         if commit == WORK_TREE:
             source = (ROOT / "fst_ros" / "model" / f"{part}.py").read_text()
         else:
-            source = subprocess.run(["git", "show", f"{commit}:fst_ros/model/{part}.py"], cwd=ROOT, check=True,
-                                    capture_output=True, text=True).stdout
+            shown = subprocess.run(["git", "show", f"{commit}:fst_ros/model/{part}.py"], cwd=ROOT,
+                                   capture_output=True, text=True)
+            if shown.returncode != 0 and part == "clip_kernel":
+                continue  # a commit from before the clip coupling had a module of its own
+            shown.check_returncode()
+            source = shown.stdout
         for other in _PARTS:
             source = source.replace(f"from .{other} import", f"from .{prefix}{other} import")
         path = folder / f"{prefix}{part}.py"

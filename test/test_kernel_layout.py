@@ -1,5 +1,5 @@
 """The compiled right-hand side (kernel.rhs: the mirror-split clip table, the ring's quarter table
-(_quad_coupling), the two-clip and two-bearing slab passes, stride-4 mode recurrences, the inlined stages)
+(quad_coupling), the two-clip and two-bearing slab passes, stride-4 mode recurrences, the inlined stages)
 against eq. 9-12 assembled independently as dense matrices (matrices.py's track and suspension matrices, with
 the degraded supports' own coefficients) with the contact law written out here, to 1e-10: paper, endless,
 half-car, Hertz, rough-rail, flat and faulted cases, wheels in contact and, on the endless track, slots on the

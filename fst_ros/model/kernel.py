@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from numba import njit
 
+from .clip_kernel import clip_damping_corrections, quad_coupling, table_times, table_transposed_times
 from .forces import bearing_force
 from .kernel_data import (  # noqa: F401 - re-exported: the kernel's data and codes are imported from here
     EIGHTH_CAR,
@@ -50,7 +51,7 @@ def scratch_offsets(nr, ns, nsm, n_clips, nw):
     (n_clips); the mirror passes' halves (2 rows of ceil(n_clips / 2)); the slabs' combined vector
     (n_slabs x slab modes); two bearing positions' deflections and velocities on every slab (4 n_slabs); the
     wheel block; where ``wheel_phi`` was evaluated (nw); the bearing forces; the ring's quad passes' quarters
-    (4 rows of floor(n_clips / 4), :func:`_quad_coupling`).  TrackModel.n_scratch is its length.
+    (4 rows of floor(n_clips / 4), :func:`fst_ros.model.clip_kernel.quad_coupling`).  TrackModel.n_scratch is its length.
     From counts (nr rail modes, ns slabs of nsm modes, nw wheels), not from the kernel data: every array field
     read from it costs reference counting."""
     n_slab_dof = ns * nsm
@@ -58,124 +59,6 @@ def scratch_offsets(nr, ns, nsm, n_clips, nw):
     wheels = clips + n_clips + 2 * ((n_clips + 1) // 2) + n_slab_dof + 4 * ns
     bearings = wheels + 8 * nw
     return clips, wheels, bearings
-
-
-@njit(cache=True, fastmath=True)
-def _table_times(table, first, last, vector, out):
-    """out[i] = sum over c in [first, last) of table[c, i] vector[c]: columns two at a time, each an axpy along i."""
-    rows = table.shape[1]
-    out[:] = 0.0
-    c = first
-    while c + 1 < last:
-        col_a, col_b = table[c], table[c + 1]
-        w_a, w_b = vector[c], vector[c + 1]
-        for i in range(rows):
-            out[i] += col_a[i] * w_a + col_b[i] * w_b
-        c += 2
-    if c < last:
-        col_a, w_a = table[c], vector[c]
-        for i in range(rows):
-            out[i] += col_a[i] * w_a
-
-
-@njit(cache=True, fastmath=True)
-def _table_transposed_times(table, first, last, vector, out):
-    """out[c] -= sum over i of table[c, i] vector[i] for c in [first, last): two dot products along i at a time."""
-    rows = table.shape[1]
-    c = first
-    while c + 1 < last:
-        col_a, col_b = table[c], table[c + 1]
-        acc_a = 0.0
-        acc_b = 0.0
-        for i in range(rows):
-            acc_a += col_a[i] * vector[i]
-            acc_b += col_b[i] * vector[i]
-        out[c] -= acc_a
-        out[c + 1] -= acc_b
-        c += 2
-    if c < last:
-        col_a = table[c]
-        acc_a = 0.0
-        for i in range(rows):
-            acc_a += col_a[i] * vector[i]
-        out[c] -= acc_a
-
-
-@njit(cache=True, fastmath=True)
-def _quad_coupling(table, classes, combined, clip_load, part, rail_from_clips, faulted, scale):
-    """The rail/clip coupling of :func:`rhs` on the ring, where every rail mode is +-itself under both the mirror
-    M: x -> L - x and the half shift S: x -> x + L/2 (modes.rail_mirror_signs, modes.rail_shift_signs), and the
-    evenly spaced clips (a multiple of 4) map onto clips: i, M i = n - 1 - i, S i = n/2 + i and MS i = n/2 - 1 - i
-    share one row of phi, with the signs (1, m, t, m t) of a mode of mirror sign m and shift sign t.  Per class
-    (rows ``classes[c]`` to ``classes[c + 1]`` of ``table``, phi at the first quarter of the clips, in the order
-    (m, t) = (+, +), (+, -), (-, +), (-, -)) one pass gives that class's share a_mt at the first-quarter clips, the
-    four clips' rail deflections are the signed sums of the four shares, and back onto the modes each class
-    takes G_mt = F_i + m F_Mi + t F_Si + m t F_MSi.  Each table entry is one multiply-add each way: a quarter of
-    the work of the whole table (the first butterflies of the Fourier transform the ring's table is).  On
-    entry ``clip_load`` holds the slab side's share of each clip's force; on return the whole force (times the
-    clip's stiffness factor when ``faulted``), and ``rail_from_clips`` (zero on entry) has -G phi added."""
-    n_clips = clip_load.shape[0]
-    quarter = n_clips // 4
-    half = n_clips // 2
-    for c in range(4):
-        _table_times(table, classes[c], classes[c + 1], combined, part[c * quarter : (c + 1) * quarter])
-    for i in range(quarter):
-        j = half - 1 - i  # MS i
-        mi = n_clips - 1 - i  # M i
-        si = half + i  # S i
-        pp, pm = part[i], part[quarter + i]
-        mp, mm = part[2 * quarter + i], part[3 * quarter + i]
-        f_i = clip_load[i] + ((pp + pm) + (mp + mm))
-        f_mi = clip_load[mi] + ((pp + pm) - (mp + mm))
-        f_si = clip_load[si] + ((pp - pm) + (mp - mm))
-        f_j = clip_load[j] + ((pp - pm) - (mp - mm))
-        if faulted:
-            f_i *= scale[i]
-            f_mi *= scale[mi]
-            f_si *= scale[si]
-            f_j *= scale[j]
-        clip_load[i] = f_i
-        clip_load[mi] = f_mi
-        clip_load[si] = f_si
-        clip_load[j] = f_j
-        part[i] = (f_i + f_mi) + (f_si + f_j)
-        part[quarter + i] = (f_i + f_mi) - (f_si + f_j)
-        part[2 * quarter + i] = (f_i - f_mi) + (f_si - f_j)
-        part[3 * quarter + i] = (f_i - f_mi) - (f_si - f_j)
-    for c in range(4):
-        _table_transposed_times(table, classes[c], classes[c + 1], part[c * quarter : (c + 1) * quarter],
-                                rail_from_clips)
-
-
-@njit(cache=True, fastmath=True)
-def clip_damping_corrections(d, dq, dslab, clip_load, rail_from_clips):
-    """Add, for each clip whose damping factor f_c differs from its stiffness factor f_k, the damping its
-    scaled force ``f_k (Kp (Zr - Zs) + Cp (dZr - dZs))`` lacks: ``Cp (f_c - f_k) (dZr - dZs)`` (eq. 4), to its
-    load and, as in :func:`rhs`, -F phi to the rail modes (``rail_from_clips``, in the tables' order; the slab
-    modes take it from ``clip_load``)."""
-    table = d.clip_phi  # (n_clips, nr), mode order
-    order = d.rail_mode_order
-    clip_shape = d.clip_shape
-    e = d.fault_data
-    nr = table.shape[1]
-    ns = d.n_slabs
-    n_clips = d.n_clips
-    cps = clip_shape.shape[0]
-    nsm = clip_shape.shape[1]
-    base = n_clips + 2 * ns * d.bearing_shape.shape[0]
-    for r in range(d.n_mixed_clips):
-        i = int(e[base + 2 * r])
-        row = table[i]
-        rate = 0.0
-        for k in range(nr):
-            rate += row[k] * dq[k]
-        sl, ci = i // cps, i % cps
-        for m in range(nsm):
-            rate -= clip_shape[ci, m] * dslab[m * ns + sl]
-        extra = e[base + 2 * r + 1] * rate
-        clip_load[i] += extra
-        for c in range(nr):
-            rail_from_clips[c] -= row[order[c]] * extra
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -236,7 +119,7 @@ def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
     wheel_x = scratch[wheel0 + 7 * nw : bearing0]  # where wheel_phi was evaluated
     bps = bearing_shape.shape[0] if ns > 0 else 0
     bearing_load = scratch[bearing0 : bearing0 + ns * bps]  # bearing i = slab * bps + b (read by fold_extremes)
-    quad_part = scratch[bearing0 + ns * bps : bearing0 + ns * bps + 4 * quarter]  # the ring's (_quad_coupling)
+    quad_part = scratch[bearing0 + ns * bps : bearing0 + ns * bps + 4 * quarter]  # the ring's (quad_coupling)
     force_on[:] = 0.0
 
     # Rail clips (eq. 4): F = Kp (Zr - Zs) + Cp (dZr - dZs), the law of forces.clip_force.
@@ -274,14 +157,14 @@ def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
     # -(F_i - F_i') row_odd.  Each entry of the half table is one multiply-add each way: half the work of
     # pairing the rows alone (the first two butterflies of the sine transform the table is).  A degraded clip's
     # force is the healthy one times its stiffness factor (fault_data[:n_clips]), applied before the way back.
-    # On the ring every mode is also +-itself under the half shift, and _quad_coupling uses it as well.
+    # On the ring every mode is also +-itself under the half shift, and quad_coupling uses it as well.
     if pair_table.shape[0] < nr:  # the ring's quad modes (TrackModel.kernel_data)
-        _quad_coupling(quad_table, quad_classes, combined, clip_load, quad_part, rail_from_clips, faulted, scale)
+        quad_coupling(quad_table, quad_classes, combined, clip_load, quad_part, rail_from_clips, faulted, scale)
     else:
         ne = d.n_pair_even
         n_pairs = n_clips // 2
-        _table_times(pair_table, 0, ne, combined, even_part)
-        _table_times(pair_table, ne, nr, combined, odd_part)
+        table_times(pair_table, 0, ne, combined, even_part)
+        table_times(pair_table, ne, nr, combined, odd_part)
         for i in range(rows):
             a, b = even_part[i], odd_part[i]
             if i < n_pairs:
@@ -302,8 +185,8 @@ def rhs(y, s, d, out, scratch, wheel_phi, wheel_dphi, in_contact):
                 clip_load[i] = near
                 even_part[i] = near
                 odd_part[i] = near
-        _table_transposed_times(pair_table, 0, ne, even_part, rail_from_clips)
-        _table_transposed_times(pair_table, ne, nr, odd_part, rail_from_clips)
+        table_transposed_times(pair_table, 0, ne, even_part, rail_from_clips)
+        table_transposed_times(pair_table, ne, nr, odd_part, rail_from_clips)
     if faulted and d.n_mixed_clips > 0:
         clip_damping_corrections(d, dq, dslab, clip_load, rail_from_clips)
     for c in range(nr):
