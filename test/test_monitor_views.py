@@ -176,8 +176,8 @@ def test_a_live_train_length_change_is_recorded_into_the_views_without_a_skip(ro
     probe = Probe(extra=("wheel/impacts",), depth=1000)
     try:
         probe.wait_ready()
-        # The recorder subscribes to each topic as it discovers it: wait for the three whose rows are counted below
-        # (a loaded run had the impacts' subscription match after most of the first trains' impacts).
+        # The recorder subscribes to each topic as it discovers it, and each subscription matches on its own: wait
+        # for the three whose rows are counted below, or the first trains' records may come before it listens.
         # Subscribers wanted: the recorder, and the probe on the two it subscribes to itself.
         watched = {f"{NS}/wheel/contact_force": 2, f"{NS}/wheel/impacts": 2, f"{NS}/sensors/acc_mid": 1}
         probe.spin_until(lambda: all(probe.node.count_subscribers(t) >= n for t, n in watched.items()), 120.0,

@@ -221,9 +221,9 @@ def test_streams_every_topic_in_real_time(sim):
     level, message, values = diagnostic(probe)
     achieved = float(values["achieved_real_time_factor"])
     if level == DiagnosticStatus.WARN and "behind real time" in message:
-        # A core too slow for the paper's 25 000 steps a second (a shared machine's host slowed this one's
-        # multiply-add rate to 0.6 of its usual, and the step to 31 us): the node must say so, with the factor the
-        # stream shows, and its step cost must account for it; the stream keeps its publish rate (above).
+        # A core too slow for the paper's 25 000 steps a second (a shared or throttled machine): the node must say
+        # so, with the factor the stream shows, and its step cost must account for it; the stream keeps its
+        # publish rate (above).
         assert ratio < 0.95 and achieved == pytest.approx(ratio, rel=0.15), (ratio, message)
         assert float(values["step_cost_us"]) * 1e-6 / float(values["dt_s"]) > 0.6, message
     else:
