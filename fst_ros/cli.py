@@ -14,6 +14,18 @@ from .model.config import PRESETS, ConfigError, load_config
 from .model.solver import StabilityError
 
 
+def _finite(value):
+    """``value`` with every non-finite float as None: summary.json is strict JSON (RFC 8259 has no NaN or Infinity,
+    which jq and JavaScript refuse), null where a peak does not exist (no wheel on the section before a stop)."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
 def _run(args: argparse.Namespace) -> int:
     from .model import simulate
 
@@ -33,9 +45,10 @@ def _run(args: argparse.Namespace) -> int:
     if args.snapshots:
         channels.update(simulate.snapshots(result, args.snapshots))
     np.savez_compressed(out / "timeseries.npz", **channels)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    summary = _finite(summary)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     shown = {k: v for k, v in summary.items() if k != "config"}
-    print(json.dumps(shown, indent=2))
+    print(json.dumps(shown, indent=2, allow_nan=False))
     if result.status == "out_of_range":  # stopped where the state left the plausible envelope (docs/MODEL.md)
         print(f"fst-sim: {result.message}", file=sys.stderr)
         return 1

@@ -34,6 +34,23 @@ def test_bad_endless_values_are_refused_in_one_line(overrides, words):
     assert words in str(err.value) and "\n" not in str(err.value)
 
 
+def test_a_train_starting_far_before_the_section_runs_at_the_contact_step_limit():
+    """The step limit is looked at with the train on the section, wherever it starts: a short line's train 80 m
+    before it (none of its wheels on the modelled rail at the middle of its path) had been given the limit without
+    contact springs, 3.5 times the true one, and its first wheel on the rail went out of the envelope."""
+    short = {"track.n_slabs": 16, "track.rail.modes": 14, "vehicle.speed": 50.0, "solver.duration": 1.6}
+    model = TrackModel(load_config(preset="line_fst", overrides={**short, "vehicle.start_position": -80.0}))
+    # The whole train on the section, every wheel on its contact spring: the limit of the full spectrum.
+    on_section = model.train_positions(model.section_offset + 0.5)
+    assert np.isfinite(on_section[: model.wheels_per_train]).all()
+    everything = np.linalg.eigvals(analysis.state_matrix(model, on_section))
+    assert analysis.stability_limit(model) == pytest.approx(analysis.rk4_ray_limit(everything).min(), rel=0.01)
+    result = simulate.run(model.config)
+    assert result.status == "running", result.message
+    peak = simulate.summary(result)["contact_force_max_whole_run"]
+    assert 0.9 < peak / P0 < 1.3  # a smooth rail: near the static wheel load
+
+
 @pytest.mark.parametrize("speed", [22.0, 60.0])
 def test_paper_track_endless_has_no_entry_or_exit_spike(speed):
     """paper_fst with track.boundary = endless; the train comes from the line and leaves it again.

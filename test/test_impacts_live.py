@@ -27,8 +27,9 @@ FLAT = {"track.n_slabs": 20, "track.rail.modes": 18, "vehicle.speed": 20.0, "veh
         "vehicle.wheel_defects": [{"wheel": 3, "kind": "flat", "length": 0.05, "first_contact": 22.0}],
         "contact.law": "hertz", "solver.dt": 4e-5}
 # A short endless line (16 slabs, 20.8 m section) with trains every 0.5 s at 50 m/s (test_endless's fast case:
-# the 20 m trains 0.1 s = 5 m apart).
-LINE = {"track.n_slabs": 16, "track.rail.modes": 14, "vehicle.speed": 50.0, "vehicle.start_position": -30.0}
+# the 20 m trains 0.1 s = 5 m apart). The first train's front axle reaches the section at 1.2 s, 2.4 s of wall
+# time at half real time: a lead for the probe's discovery on a loaded machine.
+LINE = {"track.n_slabs": 16, "track.rail.modes": 14, "vehicle.speed": 50.0, "vehicle.start_position": -80.0}
 
 
 def records(probe) -> np.ndarray:
@@ -43,9 +44,11 @@ def diagnostics(probe) -> dict[str, str]:
 def run_node(venv_bin, ros_env, tmp_path, preset: str, overrides: dict, done, rate: str, extra: tuple[str, ...] = ()):
     from test_sim_node import Probe, SimProcess
     config = write_config(tmp_path / "config.yaml", overrides)
+    # The probe's subscriptions exist before the node does, so they match its writers while it builds the model:
+    # impact records are events (volatile), and the tests count the first train's.
+    probe = Probe(extra=(IMPACTS,), depth=1000)
     process = SimProcess(venv_bin, ros_env, tmp_path, (f"preset:={preset}", f"config:={config}", "publish_rate:=50.0",
                                                        f"real_time_factor:={rate}", "visualization:=false", *extra), None)
-    probe = Probe(extra=(IMPACTS,), depth=1000)
     try:
         probe.spin_until(lambda: done(probe), WAIT, "the impact records")
     finally:

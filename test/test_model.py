@@ -201,6 +201,26 @@ def test_cli_run_writes_summary_and_timeseries(tmp_path):
     assert data["rail_profile"].shape == (1, data["profile_x"].size)
 
 
+def test_cli_run_of_a_train_that_never_reaches_the_rail_writes_strict_json(tmp_path):
+    """A run too short for the train to reach the rail has no impact factor or contact peak: null, not NaN or
+    -Infinity, which strict JSON readers (jq, JavaScript) refuse."""
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "fst_ros.cli", "run", "--preset", "paper_fst", "--out", str(out),
+         "--set", "vehicle.start_position=-100", "--set", "solver.duration=0.1", "--set", "track.rail.modes=10"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+
+    def refuse(word):
+        raise AssertionError(f"summary.json holds {word}")
+
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=refuse)
+    assert summary["status"] == "running"
+    assert summary["impact_factor"] is None and summary["contact_force_max"] is None
+    assert summary["static_midpoint_rail_deflection_max"] == 0.0  # no axle on the rail
+
+
 @pytest.mark.parametrize(
     "override, words",
     [

@@ -203,10 +203,17 @@ def stability_limit(model: TrackModel, n_positions: int = 1, contact_load: float
     local modal mass) sets it; it varies by about 1 % with the axle positions.  With Hertz
     contact the spring is the tangent stiffness at ``contact_load`` (default the static load);
     it grows as P^(1/3), so a higher peak force lowers the limit (see simulate.run's re-check).
+
+    The positions lie on the path while the train is on the rail (the section, endless): from its start, or
+    from its front axle's arrival at x = 0 if it starts before that, to the front axle at the end.  A train
+    starting far before the rail would otherwise be looked at with no wheel on the contact spring, whose
+    limit is several times the true one.
     """
     start = model.config.vehicle.start_position
-    span = max(model.passage_duration(), 0.0) * model.config.vehicle.speed
-    positions = start + span * (np.arange(n_positions) + 0.5) / n_positions
+    span = max(model.passage_duration(), 0.0) * model.config.vehicle.speed  # the front axle to the rail's end
+    arrival = max(start, -float(model.train_offsets.max()))
+    span = max(start + span - arrival, 0.0)
+    positions = arrival + span * (np.arange(n_positions) + 0.5) / n_positions
     if model.endless:  # one train on the section, along the same path (other wheel slots on their virtual ground)
         positions = [model.train_positions(model.section_offset + p) for p in positions]
     limit = np.inf

@@ -197,7 +197,8 @@ def summary(result: RunResult, ch: dict[str, np.ndarray] | None = None) -> dict:
         p_max = float(ext.max(ext.contact_interior).max(initial=-np.inf))
         out.update(
             static_midpoint_rail_deflection_max=static_max,
-            impact_factor=(out["midpoint_rail_deflection_max"] - static_max) / static_max,  # eq. 13
+            # eq. 13; undefined (None) for a run in which no axle came near enough to deflect the midpoint.
+            impact_factor=(out["midpoint_rail_deflection_max"] - static_max) / static_max if static_max > 0 else None,
             contact_force_increase_rate=(p_max - p_static) / p_static * 100.0,  # eq. 14, percent
             mid_clip_force_max=float(clips_max[model.mid_clips].max()),
             mid_clip_force_min=float(clips_min[model.mid_clips].min()),
