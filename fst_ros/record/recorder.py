@@ -29,6 +29,8 @@ node), so nothing here imports ROS.
 from __future__ import annotations
 
 import bisect
+import ctypes
+import ctypes.util
 import heapq
 import itertools
 import queue
@@ -55,6 +57,7 @@ REORDER_WINDOW = 0.25  # s of wall time a stamped message waits, so that late ar
 #: so that the live picture follows the simulation.
 VIEWS_FLUSH_INTERVAL = 10.0
 LIVE_VIEWS_FLUSH_INTERVAL = 0.5
+TRIM_INTERVAL = 30.0  # s of wall time between hand-backs of the C library's free memory (_trim_heap)
 #: Bytes of messages after which a bag chunk closes before its --flush-interval: larger than a second of fst_sim at
 #: 50 Hz (3.5 MB), so that the flush closes the chunks. The bag's summary keeps an index record per chunk (77 B and 10 B
 #: per topic in it) in memory until the bag closes: 0.014 MiB/min in a 45-minute 50 Hz soak, 0.053 with 1 MiB chunks.
@@ -208,7 +211,7 @@ class RecordingSink:
 
     # -- thread ------------------------------------------------------------------------------
     def _run(self) -> None:
-        last_views_flush = time.monotonic()
+        last_views_flush = last_trim = time.monotonic()
         views_interval = self.options.views_flush_interval
         try:
             while True:
@@ -232,6 +235,9 @@ class RecordingSink:
                 if self.views is not None and now - last_views_flush > views_interval:
                     self.views.flush()
                     last_views_flush = now
+                if now - last_trim > TRIM_INTERVAL:
+                    _trim_heap()
+                    last_trim = now
             self._release(everything=True)
             self._drain()
         except BaseException as err:  # reported by close(); the files are still finalised below
@@ -380,6 +386,30 @@ class RecordingSink:
         self.skip_reasons[topic] = reason
         if self._on_skip is not None:
             self._on_skip(topic, reason, count)
+
+
+def _malloc_trim() -> Callable[[int], int] | None:
+    """glibc's ``malloc_trim``, or None where the C library has none (musl, macOS)."""
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+_MALLOC_TRIM = _malloc_trim()
+
+
+def _trim_heap() -> None:
+    """Hand the C library's free memory back to the system: ``malloc_trim(0)`` releases the free pages of every
+    arena (glibc >= 2.8), not only the top of the main heap as free() does by itself.
+
+    The views' arrays are made on the writer thread and freed on the Rerun SDK's threads, and glibc keeps what they
+    leave in each thread's arena: with pyarrow on the system pool the recorder's RSS still grew +0.84 MiB/min after
+    warm-up in a 15-minute 50 Hz soak; trimmed every 30 s, beside it, +0.10 (msg_docs/recording.md, "Memory over
+    hours").
+    """
+    if _MALLOC_TRIM is not None:
+        _MALLOC_TRIM(0)
 
 
 def _use_system_arrow_pool() -> None:
