@@ -1,7 +1,7 @@
 """Benchmark: recorder_node at a high publish rate, and fst-replay speed.
 
     .venv/bin/python benchmarks/record.py [--rates 50,200] [--seconds 10] [--domain 85] [--no-rrd] [--no-replay]
-                                          [--sim-param NAME:=VALUE ...] [--soak-minutes N]
+                                          [--sim-param NAME:=VALUE ...] [--soak-minutes N] [--keep]
 
 For each rate, one after the other in one run: starts sim_node (all topics at that rate) and
 recorder_node as separate processes, plus a reference subscriber here, records ``--seconds`` of wall
@@ -17,7 +17,8 @@ time, stops the recorder with SIGINT and reports, from the bag read back with ro
   recorded interval, and each one's least-squares slope in MiB per minute (``--soak-minutes N``
   records N minutes, for the slope over hours of recording: a flat recorder is < 0.1 MiB/min).
 
-Environment: loopback discovery only, its own ROS_DOMAIN_ID, logs in a temporary folder.
+Environment: loopback discovery only, its own ROS_DOMAIN_ID, logs in a temporary folder; the bag and .rrd are
+removed at the end (an hour at 50 Hz is 7 GB), ``--keep`` keeps them.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -80,6 +82,7 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--domain", default="85")
     parser.add_argument("--no-rrd", action="store_true")
+    parser.add_argument("--keep", action="store_true", help="keep the recorded bag and .rrd (their folder is printed)")
     parser.add_argument("--no-replay", action="store_true",
                         help="skip the replay of the bag (a soak's bag takes longer to replay than it took to record)")
     parser.add_argument("--soak-minutes", type=float, default=None,
@@ -176,10 +179,12 @@ def measure(rate: float, args: argparse.Namespace) -> dict:
     size = sum(f.stat().st_size for f in bag.iterdir())
     from mcap.reader import make_reader
 
+    in_window, ordered, last_log = 0, True, -1
     with open(bag / f"{bag.name}_0.mcap", "rb") as stream:  # publish time = the recorder's receive time
-        records = [m for _, _, m in make_reader(stream).iter_messages(log_time_order=False)]
-    in_window = sum(epoch0 <= m.publish_time <= epoch1 for m in records)
-    ordered = all(b.log_time >= a.log_time for a, b in zip(records, records[1:], strict=False))
+        for _, _, m in make_reader(stream).iter_messages(log_time_order=False):  # one at a time: a soak's bag is GBs
+            in_window += epoch0 <= m.publish_time <= epoch1
+            ordered = ordered and m.log_time >= last_log
+            last_log = m.log_time
 
     replay_wall = replay_speed = float("nan")
     if not args.no_replay:
@@ -215,6 +220,10 @@ def measure(rate: float, args: argparse.Namespace) -> dict:
     }
     print(json.dumps(report), file=sys.stderr, flush=True)
     print_rss(rss, rate, wall, args.no_rrd)
+    if args.keep:
+        print(f"kept: {tmp}", file=sys.stderr)
+    else:  # an hour's soak leaves 7 GB of bag and .rrd
+        shutil.rmtree(tmp, ignore_errors=True)
     return report
 
 
