@@ -404,8 +404,8 @@ def _trim_heap() -> None:
     arena (glibc >= 2.8), not only the top of the main heap as free() does by itself.
 
     The views' arrays are made on the writer thread and freed on the Rerun SDK's threads, and glibc keeps what they
-    leave in each thread's arena: with pyarrow on the system pool the recorder's RSS still grew +0.84 MiB/min after
-    warm-up in a 15-minute 50 Hz soak; trimmed every 30 s, beside it, +0.10 (msg_docs/recording.md, "Memory over
+    leave in each thread's arena. Trimmed every 30 s the heap stays flat over an hour at 50 Hz (23-28 MiB); what
+    still grows is the Rerun SDK's own allocator, which this does not reach (msg_docs/recording.md, "Memory over
     hours").
     """
     if _MALLOC_TRIM is not None:
